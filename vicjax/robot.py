@@ -1,0 +1,253 @@
+"""The UR5 lift scene in MJX: loading, name resolution, per-environment cube mass, and the
+arm quantities the control law needs (TCP pose, 6x6 Jacobian, J-dot qdot, M, b and g).
+
+Owns every contact with MuJoCo's names and indices: the scene is loaded once, names are
+resolved to index arrays once, and the rest of vicjax works with those arrays. `vicjax.env`
+is the only caller that turns this module's outputs into control-law inputs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from pathlib import Path
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from mujoco import mjx
+from mujoco.mjx._src import support as mjx_support  # jac_dot is not re-exported by mjx
+
+INTERFACES = ("admittance", "torque")
+ARM_JOINTS = ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3")
+FINGERS = ("finger_left", "finger_right")
+MAX_CUBE_MASS = 5.0  # kg; the gripper's friction margin is sized for 4 kg (SPEC section 1)
+
+
+def assets_dir() -> Path:
+    """The project's `assets/` folder (override with the VICJAX_ASSETS environment variable)."""
+    env = os.environ.get("VICJAX_ASSETS")
+    return Path(env) if env else Path(__file__).resolve().parents[1] / "assets"
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Robot:
+    """A loaded scene: the host MjModel, its MJX model and the resolved index arrays."""
+
+    mj_model: mujoco.MjModel
+    model: mjx.Model
+    interface: str
+    arm_qpos: np.ndarray  # (6,) qpos addresses of the arm joints
+    arm_dof: np.ndarray  # (6,) dof addresses of the arm joints
+    finger_qpos: np.ndarray  # (2,)
+    finger_dof: np.ndarray  # (2,)
+    cube_qpos: np.ndarray  # (7,) position then quaternion of the cube's free joint
+    cube_dof: np.ndarray  # (6,)
+    cube_body: int
+    tcp_site: int
+    tcp_body: int
+    flange_site: int
+    arm_act: np.ndarray  # (6,) actuators the interface drives (servos or motors)
+    finger_act: np.ndarray  # (2,)
+    torque_limit: np.ndarray  # (6,) N m
+    finger_open: float  # joint value of a fully open finger (m)
+    cube_half: float  # m
+    ref_cube_mass: float  # kg, the mass written in the scene file
+
+    @property
+    def timestep(self) -> float:
+        return float(self.mj_model.opt.timestep)
+
+
+class ArmState(NamedTuple):
+    """What the control law reads from one environment's MJX data (world frame, SI units)."""
+
+    q: jax.Array  # (6,)
+    qdot: jax.Array  # (6,)
+    pos: jax.Array  # (3,) TCP position
+    rot: jax.Array  # (3, 3) TCP orientation
+    jac: jax.Array  # (6, 6) [J_v; J_w] of the TCP over the arm joints
+    jdot_qdot: jax.Array  # (6,)
+    mass: jax.Array  # (6, 6) joint-space inertia M (armature included)
+    bias: jax.Array  # (6,) b = C qdot + g
+    grav: jax.Array  # (6,) g
+
+
+def _id(m: mujoco.MjModel, kind: mujoco.mjtObj, name: str) -> int:
+    i = mujoco.mj_name2id(m, kind, name)
+    if i < 0:
+        raise ValueError(f"scene has no {kind.name[6:].lower()} named {name!r}")
+    return int(i)
+
+
+def load(
+    interface: str = "admittance",
+    *,
+    timestep: float | None = None,
+    scene: str | Path | None = None,
+) -> Robot:
+    """Loads the lift scene once and resolves every name the rest of vicjax uses.
+
+    interface: "admittance" keeps the joint position servos and silences the torque motors;
+    "torque" zeroes the servos' gains so that only the motors act on the arm.
+    """
+    if interface not in INTERFACES:
+        raise ValueError(f"interface must be one of {INTERFACES}, got {interface!r}")
+    path = Path(scene) if scene is not None else assets_dir() / "lift_scene.xml"
+    if not path.is_file():
+        raise FileNotFoundError(f"scene file not found: {path}")
+    m = mujoco.MjModel.from_xml_path(str(path))
+    if timestep is not None:
+        if not timestep > 0:
+            raise ValueError(f"timestep must be > 0 s, got {timestep}")
+        m.opt.timestep = timestep
+    jnt = [_id(m, mujoco.mjtObj.mjOBJ_JOINT, n) for n in ARM_JOINTS]
+    fjnt = [_id(m, mujoco.mjtObj.mjOBJ_JOINT, n) for n in FINGERS]
+    cube_j = _id(m, mujoco.mjtObj.mjOBJ_JOINT, "cube")
+    servos = [_id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, f"servo_{n}") for n in ARM_JOINTS]
+    motors = [_id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, f"motor_{n}") for n in ARM_JOINTS]
+    fact = [_id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, n) for n in FINGERS]
+    if interface == "torque":
+        # A position servo's force is kp (ctrl - q) - kv qdot; zero gain and bias remove it.
+        m.actuator_gainprm[servos, 0] = 0.0
+        m.actuator_biasprm[servos, :3] = 0.0
+    tcp = _id(m, mujoco.mjtObj.mjOBJ_SITE, "tcp")
+    cube_body = _id(m, mujoco.mjtObj.mjOBJ_BODY, "cube")
+    cube_geom = _id(m, mujoco.mjtObj.mjOBJ_GEOM, "cube")
+    return Robot(
+        mj_model=m,
+        model=mjx.put_model(m),
+        interface=interface,
+        arm_qpos=np.array([m.jnt_qposadr[j] for j in jnt]),
+        arm_dof=np.array([m.jnt_dofadr[j] for j in jnt]),
+        finger_qpos=np.array([m.jnt_qposadr[j] for j in fjnt]),
+        finger_dof=np.array([m.jnt_dofadr[j] for j in fjnt]),
+        cube_qpos=np.arange(7) + m.jnt_qposadr[cube_j],
+        cube_dof=np.arange(6) + m.jnt_dofadr[cube_j],
+        cube_body=cube_body,
+        tcp_site=tcp,
+        tcp_body=int(m.site_bodyid[tcp]),
+        flange_site=_id(m, mujoco.mjtObj.mjOBJ_SITE, "flange"),
+        arm_act=np.array(servos if interface == "admittance" else motors),
+        finger_act=np.array(fact),
+        torque_limit=np.array([m.jnt_actfrcrange[j, 1] for j in jnt]),
+        finger_open=float(m.jnt_range[fjnt[0], 1]),
+        cube_half=float(m.geom_size[cube_geom, 0]),
+        ref_cube_mass=float(m.body_mass[cube_body]),
+    )
+
+
+def check_cube_mass(mass, num_envs: int | None = None) -> np.ndarray:
+    """Host-side validation of concrete cube masses: finite, in (0, 5] kg, shape () or (N,)."""
+    arr = np.asarray(mass, dtype=np.float64)
+    if arr.ndim > 1 or (num_envs is not None and arr.shape not in ((), (num_envs,))):
+        want = "a scalar" if num_envs is None else f"a scalar or shape ({num_envs},)"
+        raise ValueError(f"cube mass must be {want} (one per environment), got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)) or np.any(arr <= 0.0) or np.any(arr > MAX_CUBE_MASS):
+        raise ValueError(
+            f"cube mass must lie in (0, {MAX_CUBE_MASS:g}] kg, got {arr.min():.4g}..{arr.max():.4g}"
+        )
+    return arr
+
+
+def with_cube_mass(robot: Robot, model: mjx.Model, mass) -> mjx.Model:
+    """The model with the cube's mass set to `mass` (a scalar, may be traced).
+
+    The cube keeps its shape, so its inertia scales with m and body_invweight0 (used by the
+    contact solver's impedance) with 1/m; the three stay consistent with each other.
+    """
+    b = robot.cube_body
+    scale = mass / robot.ref_cube_mass
+    ref = robot.mj_model
+    return model.replace(
+        body_mass=model.body_mass.at[b].set(mass),
+        body_inertia=model.body_inertia.at[b].set(jnp.asarray(ref.body_inertia[b]) * scale),
+        body_invweight0=model.body_invweight0.at[b].set(
+            jnp.asarray(ref.body_invweight0[b]) / scale
+        ),
+    )
+
+
+MASS_FIELDS = ("body_mass", "body_inertia", "body_invweight0")
+
+
+def batched_cube_mass(robot: Robot, mass, num_envs: int | None = None):
+    """(model, in_axes): a model whose cube-mass fields carry a leading batch axis, one entry per
+    environment, and the `in_axes` to `jax.vmap` a function over it. Masses are validated."""
+    masses = check_cube_mass(mass, num_envs)
+    if masses.ndim != 1:
+        raise ValueError(f"batched_cube_mass needs one mass per environment, got {masses.shape}")
+    masses = jnp.asarray(masses, dtype=robot.model.body_mass.dtype)
+    per_env = jax.vmap(lambda mm: with_cube_mass(robot, robot.model, mm))(masses)
+    base = robot.model
+    model = base.replace(**{f: getattr(per_env, f) for f in MASS_FIELDS})
+    axes = jax.tree.map(lambda _: None, base)
+    axes = axes.replace(**{f: 0 for f in MASS_FIELDS})
+    return model, axes
+
+
+def arm_state(robot: Robot, m: mjx.Model, d: mjx.Data) -> ArmState:
+    """Reads the law's inputs from data whose position and velocity stages are current
+    (after `mjx.forward`, or `mjx.fwd_position` then `mjx.fwd_velocity`)."""
+    dof = robot.arm_dof
+    pos = d.site_xpos[robot.tcp_site]
+    rot = d.site_xmat[robot.tcp_site].reshape(3, 3)
+    jacp, jacr = mjx.jac(m, d, pos, robot.tcp_body)
+    jac = jnp.concatenate([jacp[dof].T, jacr[dof].T], axis=0)
+    jdp, jdr = mjx_support.jac_dot(m, d, pos, robot.tcp_body)
+    qdot = d.qvel[dof]
+    jdot_qdot = jnp.concatenate([jdp[dof].T @ qdot, jdr[dof].T @ qdot])
+    mass = mjx.full_m(m, d)[jnp.ix_(dof, dof)]
+    grav = gravity_torque(m, d)[dof]
+    return ArmState(
+        q=d.qpos[robot.arm_qpos],
+        qdot=qdot,
+        pos=pos,
+        rot=rot,
+        jac=jac,
+        jdot_qdot=jdot_qdot,
+        mass=mass,
+        bias=d.qfrc_bias[dof],
+        grav=grav,
+    )
+
+
+def gravity_torque(m: mjx.Model, d: mjx.Data) -> jax.Array:
+    """g(q) for every dof: the bias force recomputed with all velocities zero (RNE reads qvel
+    and cvel), so the Coriolis part of qfrc_bias drops out. Needs current kinematics."""
+    still = d.replace(qvel=jnp.zeros_like(d.qvel), cvel=jnp.zeros_like(d.cvel))
+    return mjx.rne(m, still).qfrc_bias
+
+
+def controlled_step(m: mjx.Model, d: mjx.Data, control) -> mjx.Data:
+    """One physics step whose ctrl is `control(d)`, computed from this step's own kinematics.
+
+    The same pipeline as `mjx.step` (position, velocity, actuation, acceleration, constraint
+    solve, implicit-in-velocity integration), with the controller between the velocity and
+    actuation stages, so a torque law sees fresh M, J and bias at no extra forward pass.
+    """
+    d = mjx.fwd_position(m, d)
+    d = mjx.fwd_velocity(m, d)
+    d = d.replace(ctrl=control(d))
+    d = mjx.fwd_actuation(m, d)
+    d = mjx.fwd_acceleration(m, d)
+    d = mjx.solve(m, d)
+    return mjx.implicit(m, d)
+
+
+def grasp_qpos(robot: Robot, q_arm, squeeze: float = 5e-4):
+    """Full qpos with the arm at q_arm and the cube centred between closed fingers at the TCP.
+
+    The fingers start `squeeze` metres inside the cube faces so the grip is loaded from the
+    first step. q_arm must put the TCP in the grasp orientation (fingers parallel to the faces).
+    """
+    from vicjax.kinematics import tcp_pose
+
+    p, _ = tcp_pose(q_arm)
+    qpos = jnp.asarray(robot.mj_model.qpos0, dtype=q_arm.dtype)
+    qpos = qpos.at[robot.arm_qpos].set(q_arm)
+    qpos = qpos.at[robot.finger_qpos].set(robot.cube_half - squeeze)
+    cube = jnp.concatenate([p, jnp.array([1.0, 0.0, 0.0, 0.0], dtype=q_arm.dtype)])
+    return qpos.at[robot.cube_qpos].set(cube)
