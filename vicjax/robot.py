@@ -188,9 +188,20 @@ def batched_cube_mass(robot: Robot, mass, num_envs: int | None = None):
     return model, axes
 
 
+def refresh_arm(m: mjx.Model, d: mjx.Data) -> mjx.Data:
+    """Just the stages `arm_state` reads, for the current qpos and qvel: kinematics, centres of
+    mass, the composite inertia M, body velocities and the bias (RNE). No collision or
+    constraint work, which a full forward pass would add."""
+    d = mjx.kinematics(m, d)
+    d = mjx.com_pos(m, d)
+    d = mjx.crb(m, d)
+    d = mjx.com_vel(m, d)
+    return mjx.rne(m, d)
+
+
 def arm_state(robot: Robot, m: mjx.Model, d: mjx.Data) -> ArmState:
-    """Reads the law's inputs from data whose position and velocity stages are current
-    (after `mjx.forward`, or `mjx.fwd_position` then `mjx.fwd_velocity`)."""
+    """Reads the law's inputs from data whose smooth stages are current (after `refresh_arm`,
+    `mjx.forward`, or `mjx.fwd_position` then `mjx.fwd_velocity`)."""
     dof = robot.arm_dof
     pos = d.site_xpos[robot.tcp_site]
     rot = d.site_xmat[robot.tcp_site].reshape(3, 3)

@@ -1,0 +1,198 @@
+"""Batched environments on a CPU: tiny batches, few substeps, properties rather than learning."""
+
+import functools
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from vicjax import dynamics as dyn
+from vicjax import env as E
+
+N = 4
+
+
+@functools.lru_cache(maxsize=None)
+def _env(phase="lift", interface="admittance", obs="thesis", control_dt=0.04):
+    cfg = E.EnvConfig(phase=phase, interface=interface, obs=obs, num_envs=N,
+                      control_dt=control_dt)
+    env = E.LiftEnv.create(cfg)
+    return env, jax.jit(env.reset), jax.jit(env.step)
+
+
+def _params(env, **kw):
+    law = dyn.LawParams(k_low=0.0, k_high=1200.0, xi=0.05)
+    return E.default_params(env.cfg, law=law, **kw)
+
+
+def test_shapes_dtypes_and_key_determinism():
+    env, reset, step = _env(obs="rich")
+    p = _params(env)
+    s0 = reset(jax.random.PRNGKey(0), p)
+    assert s0.obs.shape == (N, 13) and s0.obs.dtype == jnp.float32
+    assert s0.goal.shape == (N, 3) and s0.mass.shape == (N,)
+    assert s0.terminated.dtype == jnp.bool_ and s0.t.dtype == jnp.int32
+    a = jnp.full((N, 3), 0.3)
+    s1 = step(s0, a, p)
+    again = step(reset(jax.random.PRNGKey(0), p), a, p)
+    jax.tree.map(np.testing.assert_array_equal, s1, again)
+    other = step(reset(jax.random.PRNGKey(1), p), a, p)
+    assert not np.allclose(s1.obs, other.obs)
+    assert not np.allclose(s1.mass, other.mass)
+    assert s1.final_obs.shape == s1.obs.shape and s1.reward.shape == (N,)
+    for leaf in jax.tree.leaves(s1.metrics):
+        assert leaf.shape[0] == N
+    # the rich observation carries the previous action and the time fraction
+    np.testing.assert_allclose(s1.obs[:, 9:12], 0.3, atol=1e-6)
+    np.testing.assert_allclose(s1.obs[:, 12], 1 / 50, atol=1e-6)
+    # the agent never sees the mass: the observation is the same for two masses
+    heavy = reset(jax.random.PRNGKey(0), p._replace(mass_low=3.9, mass_high=3.9))
+    light = reset(jax.random.PRNGKey(0), p._replace(mass_low=1.1, mass_high=1.1))
+    np.testing.assert_array_equal(heavy.obs, light.obs)
+
+
+def test_masses_in_range_and_resampled_at_every_reset():
+    env, reset, _ = _env()
+    p = _params(env, mass_low=1.5, mass_high=2.5)
+    masses = np.concatenate(
+        [np.asarray(reset(jax.random.PRNGKey(k), p).mass) for k in range(8)]
+    )
+    assert masses.min() >= 1.5 and masses.max() <= 2.5
+    assert len(np.unique(masses)) == masses.size
+
+
+def test_reward_formula_at_constructed_states():
+    p = E.EnvParams(axis_tol=0.01)
+    far = jnp.array([0.3, -0.4, 0.0])
+    np.testing.assert_allclose(E.thesis_reward(far, False, p), -50.0, rtol=1e-6)
+    near = jnp.array([0.005, 0.02, 0.01])  # x within tolerance, y not
+    d = float(np.linalg.norm(near))
+    np.testing.assert_allclose(E.thesis_reward(near, True, p), -100 * d + 2000 + 200, rtol=1e-6)
+    both = jnp.array([0.001, -0.002, 0.02])
+    d = float(np.linalg.norm(both))
+    np.testing.assert_allclose(E.thesis_reward(both, True, p), -100 * d + 2400, rtol=1e-6)
+    np.testing.assert_allclose(E.thesis_reward(both, False, p), -100 * d, rtol=1e-6)
+
+
+def test_success_terminates_and_step_50_truncates():
+    env, reset, step = _env()
+    p = _params(env)
+    s = reset(jax.random.PRNGKey(2), p)
+    # goal = where the TCP already is: the first step succeeds (lift: cube held, within 35 mm)
+    tcp = jax.vmap(lambda q: E.kinematics.tcp_pose(q)[0])(s.data.qpos[:, env.robot.arm_qpos])
+    at_goal = s._replace(goal=tcp)
+    nxt = step(at_goal, jnp.ones((N, 3)), p)
+    assert np.all(nxt.metrics.success) and np.all(nxt.terminated) and not np.any(nxt.truncated)
+    assert np.all(nxt.reward > 1900)
+    assert np.all(nxt.t == 0)  # reset inside step
+    np.testing.assert_array_equal(nxt.metrics.episode_length, 1)
+    # one step before the limit, far from a goal: truncated, not terminated, and bootstrappable
+    late = s._replace(t=jnp.full((N,), 49, jnp.int32))
+    nxt = step(late, jnp.ones((N, 3)), p)
+    assert np.all(nxt.truncated) and not np.any(nxt.terminated)
+    assert np.all(nxt.t == 0) and np.all(nxt.metrics.episode_length == 50)
+    assert not np.allclose(nxt.final_obs, nxt.obs)  # obs is the new episode's, final_obs the last
+    # a mid-episode step neither terminates nor truncates and keeps counting
+    mid = step(s, jnp.ones((N, 3)), p)
+    assert np.all(mid.t == 1) and not np.any(mid.truncated)
+    np.testing.assert_array_equal(mid.final_obs, mid.obs)
+
+
+def test_opening_the_gripper_during_a_lift_drops_the_cube():
+    env, reset, step = _env()
+    p = _params(env)
+    s = reset(jax.random.PRNGKey(3), p)
+    r = env.robot
+    goal = s.goal.at[:, 2].set(0.3)
+    s = s._replace(goal=goal, data=s.data.replace(
+        ctrl=s.data.ctrl.at[:, r.finger_act].set(r.finger_open)))
+    dropped = np.zeros(N, bool)
+    for _ in range(8):
+        s = step(s, jnp.ones((N, 3)), p)
+        dropped |= np.asarray(s.metrics.dropped)
+        assert not np.any(s.metrics.success)
+    assert dropped.all()
+
+
+def test_non_finite_state_diverges_resets_and_stays_finite():
+    env, reset, step = _env()
+    p = _params(env)
+    s = reset(jax.random.PRNGKey(4), p)
+    bad = s._replace(data=s.data.replace(qvel=s.data.qvel.at[0, 0].set(jnp.nan)))
+    nxt = step(bad, jnp.zeros((N, 3)), p)
+    assert bool(nxt.metrics.diverged[0]) and bool(nxt.terminated[0])
+    assert not np.any(np.asarray(nxt.metrics.diverged[1:]))
+    assert int(nxt.t[0]) == 0
+    for leaf in jax.tree.leaves((nxt.obs, nxt.final_obs, nxt.reward, nxt.metrics)):
+        assert np.all(np.isfinite(np.asarray(leaf, np.float64)))
+    assert np.all(np.isfinite(nxt.data.qpos)) and np.all(np.isfinite(nxt.data.qvel))
+
+
+def test_heavier_cube_ends_lower_in_the_torque_interface():
+    env, reset, step = _env(interface="torque", control_dt=0.1)
+    law = dyn.LawParams(k_low=0.0, k_high=800.0, xi=0.1)
+    p = E.default_params(env.cfg, law=law)
+    key = jax.random.PRNGKey(5)
+    ends = {}
+    for m in (1.0, 4.0):
+        s = reset(key, p._replace(mass_low=m, mass_high=m))
+        for _ in range(5):
+            s = step(s, jnp.ones((N, 3)), p._replace(mass_low=m, mass_high=m))
+            assert not np.any(s.metrics.dropped | s.metrics.diverged)
+        ends[m] = np.asarray(s.metrics.dist)  # |goal - p| per axis; same goals for both
+    # below the goal the whole time: a larger z distance means a lower TCP
+    assert np.all(ends[4.0][:, 2] > ends[1.0][:, 2] + 0.01)
+
+
+def test_approach_phase_goal_is_the_cube():
+    env, reset, step = _env(phase="approach", control_dt=0.1)
+    p = _params(env)
+    s = reset(jax.random.PRNGKey(6), p)
+    cube = s.data.qpos[:, env.robot.cube_qpos[:3]]
+    np.testing.assert_allclose(s.goal, cube, atol=1e-6)
+    assert np.all(s.data.qpos[:, env.robot.finger_qpos] > 0.04)  # gripper open
+    s = step(s, jnp.zeros((N, 3)), p)
+    assert not np.any(s.metrics.dropped)
+    assert np.all(np.isfinite(s.obs))
+
+
+@pytest.mark.parametrize(
+    "kwargs, field",
+    [
+        (dict(phase="place"), "env.phase"),
+        (dict(controller="pid"), "env.controller"),
+        (dict(interface="velocity"), "env.interface"),
+        (dict(obs="pixels"), "env.obs"),
+        (dict(goal="anywhere"), "env.goal"),
+        (dict(control_dt=0.2005), "env.control_dt"),
+        (dict(physics_dt=0.0), "env.physics_dt"),
+        (dict(num_envs=0), "env.num_envs"),
+    ],
+)
+def test_bad_config_names_the_field(kwargs, field):
+    with pytest.raises(ValueError, match=field.replace(".", r"\.")):
+        E.EnvConfig(**kwargs)
+
+
+@pytest.mark.parametrize("lo, hi", [(2.0, 1.0), (0.0, 1.0), (1.0, 6.0), (-1.0, 2.0)])
+def test_bad_mass_range_names_the_field(lo, hi):
+    with pytest.raises(ValueError, match=r"env\.mass_range"):
+        E.check_params(E.EnvParams(mass_low=lo, mass_high=hi))
+
+
+def test_core_never_imports_flax_optax_brax():
+    code = (
+        "import sys, jax, jax.numpy as jnp\n"
+        "from vicjax import env as E\n"
+        "cfg = E.EnvConfig(num_envs=1, control_dt=0.004)\n"
+        "env = E.LiftEnv.create(cfg)\n"
+        "p = E.default_params(cfg)\n"
+        "s = jax.jit(env.step)(jax.jit(env.reset)(jax.random.PRNGKey(0), p), jnp.zeros((1, 3)), p)\n"
+        "jax.block_until_ready(s)\n"
+        "bad = [m for m in ('flax', 'optax', 'brax') if m in sys.modules]\n"
+        "assert not bad, bad\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
