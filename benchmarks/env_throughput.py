@@ -21,7 +21,6 @@ from datetime import date
 from pathlib import Path
 
 import jax
-import jax.numpy as jnp
 from mujoco import mjx
 
 from vicjax import dynamics as dyn
@@ -43,8 +42,9 @@ def _time(fn, *args, repeats=3):
 
 
 def bench(interface: str, n: int, control_dt: float) -> dict:
-    cfg = vic_env.EnvConfig(phase="lift", interface=interface, obs="rich", num_envs=n,
-                            control_dt=control_dt)
+    cfg = vic_env.EnvConfig(
+        phase="lift", interface=interface, obs="rich", num_envs=n, control_dt=control_dt
+    )
     env = vic_env.LiftEnv.create(cfg)
     law = dyn.LawParams(k_low=0.0, k_high=1200.0, xi=0.1)
     params = vic_env.default_params(cfg, law=law)
@@ -92,15 +92,21 @@ def main(argv=None):
     ap.add_argument("--out", default="results/bench/env_throughput.json")
     args = ap.parse_args(argv)
     rows = []
-    print(f"{'interface':<11} {'envs':>6} {'raw steps/s':>13} {'env steps/s':>13} {'env/raw':>8}"
-          f" {'compile raw/env s':>18}", flush=True)
+    print(
+        f"{'interface':<11} {'envs':>6} {'raw steps/s':>13} {'env steps/s':>13} {'env/raw':>8}"
+        f" {'compile raw/env s':>18}",
+        flush=True,
+    )
     for interface in args.interface:
         for n in args.envs:
             r = bench(interface, n, args.control_dt)
             rows.append(r)
-            print(f"{interface:<11} {n:>6} {r['raw_steps_per_s']:>13,.0f} "
-                  f"{r['env_steps_per_s']:>13,.0f} {r['ratio']:>8.2f} "
-                  f"{r['raw_compile_s']:>8.1f}/{r['env_compile_s']:<8.1f}", flush=True)
+            print(
+                f"{interface:<11} {n:>6} {r['raw_steps_per_s']:>13,.0f} "
+                f"{r['env_steps_per_s']:>13,.0f} {r['ratio']:>8.2f} "
+                f"{r['raw_compile_s']:>8.1f}/{r['env_compile_s']:<8.1f}",
+                flush=True,
+            )
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     result = {

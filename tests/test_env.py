@@ -15,10 +15,9 @@ from vicjax import env as E
 N = 4
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _env(phase="lift", interface="admittance", obs="thesis", control_dt=0.04):
-    cfg = E.EnvConfig(phase=phase, interface=interface, obs=obs, num_envs=N,
-                      control_dt=control_dt)
+    cfg = E.EnvConfig(phase=phase, interface=interface, obs=obs, num_envs=N, control_dt=control_dt)
     env = E.LiftEnv.create(cfg)
     return env, jax.jit(env.reset), jax.jit(env.step)
 
@@ -57,9 +56,7 @@ def test_shapes_dtypes_and_key_determinism():
 def test_masses_in_range_and_resampled_at_every_reset():
     env, reset, _ = _env()
     p = _params(env, mass_low=1.5, mass_high=2.5)
-    masses = np.concatenate(
-        [np.asarray(reset(jax.random.PRNGKey(k), p).mass) for k in range(8)]
-    )
+    masses = np.concatenate([np.asarray(reset(jax.random.PRNGKey(k), p).mass) for k in range(8)])
     assert masses.min() >= 1.5 and masses.max() <= 2.5
     assert len(np.unique(masses)) == masses.size
 
@@ -107,8 +104,9 @@ def test_opening_the_gripper_during_a_lift_drops_the_cube():
     s = reset(jax.random.PRNGKey(3), p)
     r = env.robot
     goal = s.goal.at[:, 2].set(0.3)
-    s = s._replace(goal=goal, data=s.data.replace(
-        ctrl=s.data.ctrl.at[:, r.finger_act].set(r.finger_open)))
+    s = s._replace(
+        goal=goal, data=s.data.replace(ctrl=s.data.ctrl.at[:, r.finger_act].set(r.finger_open))
+    )
     dropped = np.zeros(N, bool)
     for _ in range(8):
         s = step(s, jnp.ones((N, 3)), p)
@@ -190,7 +188,8 @@ def test_core_never_imports_flax_optax_brax():
         "cfg = E.EnvConfig(num_envs=1, control_dt=0.004)\n"
         "env = E.LiftEnv.create(cfg)\n"
         "p = E.default_params(cfg)\n"
-        "s = jax.jit(env.step)(jax.jit(env.reset)(jax.random.PRNGKey(0), p), jnp.zeros((1, 3)), p)\n"
+        "s = jax.jit(env.reset)(jax.random.PRNGKey(0), p)\n"
+        "s = jax.jit(env.step)(s, jnp.zeros((1, 3)), p)\n"
         "jax.block_until_ready(s)\n"
         "bad = [m for m in ('flax', 'optax', 'brax') if m in sys.modules]\n"
         "assert not bad, bad\n"
