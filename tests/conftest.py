@@ -1,11 +1,15 @@
 """Shared fixtures: scenes are loaded once per session (the MJX compile is the cost, not this)."""
 
 import os
+import tempfile
 
-os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false")
+# One persistent XLA cache for the whole session, inherited by the subprocesses some tests
+# start: a program compiled once (an env step, a training chunk) is not compiled again.
+os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", tempfile.mkdtemp(prefix="vicjax-xla-"))
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "1")
 
-import numpy as np
-import pytest
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
 
 # The SPEC section 1 table, written out again here as an independent reference.
 SPEC_A = np.array([0.0, -0.425, -0.39225, 0.0, 0.0, 0.0])

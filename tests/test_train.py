@@ -1,0 +1,170 @@
+"""`python -m vicjax.train`: every output of the smoke run, kill-and-resume equality, exit
+status 2 on bad input with nothing written, and no flax/optax/brax import."""
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vicjax import checkpoint, tb
+from vicjax import train as vtrain
+
+ROOT = Path(__file__).resolve().parents[1]
+SMOKE = str(ROOT / "experiments" / "smoke.toml")
+
+
+def _train(*args, **kw):
+    return subprocess.Popen([sys.executable, "-m", "vicjax.train", *args], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, **kw)
+
+
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("smoke") / "run"
+    p = _train("--config", SMOKE, "--out", str(out))
+    log, _ = p.communicate(timeout=900)
+    assert p.returncode == 0, log
+    return out, log
+
+
+def test_smoke_run_writes_every_output(smoke_run):
+    out, log = smoke_run
+    assert "steps/s" in log and "success" in log
+    from vicjax import config as vcfg
+
+    assert vcfg.load(out / "config.toml") == vcfg.load(SMOKE)
+    with open(out / "metrics.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 4  # 40 iterations in chunks of 10
+    for col in ("env_steps", "wall_s", "episode_reward", "success_rate", "dist_x", "dist_y",
+                "dist_z"):
+        assert col in rows[0]
+    assert [int(r["env_steps"]) for r in rows] == [80, 160, 240, 320]
+    events = list((out / "tb").glob("events.out.tfevents.*"))
+    assert len(events) == 1
+    scalars = tb.read_scalars(events[0])
+    assert [s for s, _ in scalars] == [80, 160, 240, 320]
+    assert "success_rate" in scalars[0][1]
+    meta = checkpoint.read_meta(out / "checkpoints" / "last.npz")
+    assert meta["chunk"] == 3 and meta["iteration"] == 40
+    ev = json.loads((out / "eval.json").read_text())
+    assert ev["episodes"] >= 8 and 0.0 <= ev["success_rate"] <= 1.0
+    assert set(ev["success_by_mass"]) == {"[1,2)", "[2,3)", "[3,4]"}
+    assert ev["final_distance_m"] > 0
+    assert not list(out.rglob("*.tmp"))  # atomic writes leave no temporaries
+
+
+def _leaves(path):
+    with np.load(path) as z:
+        return {k: z[k] for k in z.files if k.startswith("leaf_")}
+
+
+def _rows(path, drop=("wall_s", "env_steps_per_s")):
+    with open(path) as f:
+        return [{k: v for k, v in r.items() if k not in drop} for r in csv.DictReader(f)]
+
+
+def test_kill_after_checkpoint_and_resume_equals_uninterrupted(tmp_path):
+    extra = ["--set", "train.iterations=80", "--set", "train.checkpoint_every=1"]
+    full = tmp_path / "full"
+    p = _train("--config", SMOKE, "--out", str(full), *extra)
+    log, _ = p.communicate(timeout=900)
+    assert p.returncode == 0, log
+
+    cut = tmp_path / "cut"
+    p = _train("--config", SMOKE, "--out", str(cut), *extra, start_new_session=True)
+    ck = cut / "checkpoints" / "last.npz"
+    deadline = time.time() + 600
+    while time.time() < deadline:
+        if ck.exists():
+            try:
+                if checkpoint.read_meta(ck)["chunk"] >= 2:
+                    break
+            except checkpoint.CheckpointError:
+                pass  # mid-rename on some filesystems; look again
+        if p.poll() is not None:
+            pytest.fail("run ended before it could be killed:\n" + p.stdout.read())
+        time.sleep(0.05)
+    os.killpg(p.pid, signal.SIGKILL)
+    p.wait()
+    assert checkpoint.read_meta(ck)["chunk"] < 7, "the kill came too late to test resuming"
+    assert not (cut / "eval.json").exists()
+
+    p = _train("--config", SMOKE, "--out", str(cut), *extra, "--resume")
+    log, _ = p.communicate(timeout=900)
+    assert p.returncode == 0, log
+
+    a, b = _leaves(full / "checkpoints" / "last.npz"), _leaves(ck)
+    assert a.keys() == b.keys()
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+    assert _rows(full / "metrics.csv") == _rows(cut / "metrics.csv")
+    timing = ("wall_s_total", "wall_s_train", "first_chunk_s_including_compile", "eval_s")
+    ea = {k: v for k, v in json.loads((full / "eval.json").read_text()).items() if k not in timing}
+    eb = {k: v for k, v in json.loads((cut / "eval.json").read_text()).items() if k not in timing}
+    assert ea == eb
+
+
+def _main(capsys, *argv):
+    code = vtrain.main(list(argv))
+    err = capsys.readouterr().err.strip().splitlines()
+    return code, err
+
+
+@pytest.mark.parametrize(
+    "override, needle",
+    [
+        ("td3.lrr=1", "td3.lrr"),
+        ("td3.batch_size=1.5", "td3.batch_size"),
+        ("env.mass_range=[3.0, 1.0]", "env.mass_range"),
+        ("env.mass_range=[1.0, 5.5]", "env.mass_range"),
+        ("td3.batch_size=4096", "td3.batch_size"),
+    ],
+)
+def test_bad_config_exits_2_with_one_line_and_writes_nothing(tmp_path, capsys, override, needle):
+    out = tmp_path / "run"
+    code, err = _main(capsys, "--config", SMOKE, "--set", override, "--out", str(out))
+    assert code == 2 and len(err) == 1 and needle in err[0]
+    assert not out.exists()
+
+
+def test_missing_config_exits_2(tmp_path, capsys):
+    code, err = _main(capsys, "--config", str(tmp_path / "none.toml"), "--out", str(tmp_path / "r"))
+    assert code == 2 and len(err) == 1 and "none.toml" in err[0]
+    assert not (tmp_path / "r").exists()
+
+
+def test_corrupt_checkpoint_exits_2_and_writes_nothing(tmp_path, capsys):
+    from vicjax import config as vcfg
+
+    out = tmp_path / "run"
+    (out / "checkpoints").mkdir(parents=True)
+    (out / "config.toml").write_text(vcfg.to_toml(vcfg.load(SMOKE)))
+    bad = out / "checkpoints" / "last.npz"
+    bad.write_bytes(b"PK\x03\x04 this is not a checkpoint")
+    before = sorted(p.name for p in out.rglob("*"))
+    code, err = _main(capsys, "--config", SMOKE, "--out", str(out), "--resume")
+    assert code == 2 and len(err) == 1 and "last.npz" in err[0]
+    assert sorted(p.name for p in out.rglob("*")) == before
+
+
+def test_existing_run_is_not_overwritten(smoke_run, capsys):
+    out, _ = smoke_run
+    code, err = _main(capsys, "--config", SMOKE, "--out", str(out))
+    assert code == 2 and "already holds a run" in err[0]
+
+
+def test_train_imports_no_flax_optax_brax():
+    code = (
+        "import sys, vicjax.train, vicjax.trainer\n"
+        "bad = [m for m in ('flax', 'optax', 'brax') if m in sys.modules]\n"
+        "assert not bad, bad\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)
