@@ -104,7 +104,8 @@ def expand(cfg: vcfg.Config) -> list[Member]:
         if key not in TRACED_KEYS | STRUCTURAL_KEYS:
             raise vcfg.ConfigError(
                 f"sweep.grid: unknown or unsweepable key {key!r} (traced: "
-                f"{', '.join(sorted(TRACED_KEYS))}; structural: {', '.join(sorted(STRUCTURAL_KEYS))})"
+                f"{', '.join(sorted(TRACED_KEYS))}; structural: "
+                f"{', '.join(sorted(STRUCTURAL_KEYS))})"
             )
         if not isinstance(values, list) or not values:
             raise vcfg.ConfigError(f"sweep.grid.{key} must be a non-empty list of values")

@@ -1,0 +1,96 @@
+"""Sweeps: grid expansion, bad specs, and member i of a vmapped sweep equals a single run."""
+
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+import jax
+import numpy as np
+import pytest
+
+from vicjax import config as vcfg
+from vicjax import sweep
+from vicjax.train import Programs
+from vicjax.trainer import make_trainer
+
+ROOT = Path(__file__).resolve().parents[1]
+SMOKE = ROOT / "experiments" / "smoke_sweep.toml"
+
+
+def test_grid_expands_as_written():
+    members = sweep.expand(vcfg.load(SMOKE))
+    assert len(members) == 2 * 2 * 2
+    assert [(m.seed, m.values["td3.lr"], m.values["env.controller"]) for m in members[:4]] == [
+        (0, 1e-3, "vic"), (0, 1e-3, "pd"), (0, 3e-4, "vic"), (0, 3e-4, "pd")]
+    assert all(m.config.td3.lr == m.values["td3.lr"] for m in members)
+    assert all(m.config.train.seed == m.seed for m in members)
+    groups = sweep.group(members)
+    assert len(groups) == 2  # vic and pd; seeds and lr vary inside one program
+    assert {m.config.env.controller for m in groups[0]} == {"vic"}
+
+
+@pytest.mark.parametrize(
+    "sweep_toml, match",
+    [
+        ('seeds = [0]\ngrid = { "td3.lrr" = [1.0] }', "unknown or unsweepable key 'td3.lrr'"),
+        ('seeds = [0]\ngrid = { "td3.lr" = [] }', r"sweep\.grid\.td3\.lr must be a non-empty"),
+        ('seeds = [0]\ngrid = { "td3.tau" = ["fast"] }', "'fast' is not numeric"),
+        ("seeds = []", r"sweep\.seeds must be a non-empty list"),
+        ("seeds = [0]\nbogus = 1", r"unknown key sweep\.bogus"),
+    ],
+)
+def test_bad_sweep_spec_exits_2_naming_it(tmp_path, sweep_toml, match, capsys):
+    text = SMOKE.read_text().split("[sweep]")[0] + "[sweep]\n" + sweep_toml + "\n"
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(vcfg.ConfigError, match=match):
+        sweep.expand(vcfg.load(path))
+    assert sweep.main(["--config", str(path), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and not (tmp_path / "o").exists()
+
+
+def test_member_equals_single_run_and_seeds_differ():
+    cfg = vcfg.load(SMOKE, ['env.controller="vic"'])
+    members = [m for m in sweep.expand(cfg) if m.values["env.controller"] == "vic"]
+    assert len(members) == 4
+    trainer = make_trainer(members[0].config)
+    progs = sweep.SweepPrograms(trainer)
+    hyper = sweep._stack([sweep.make_trainer_hyper(trainer, m.config) for m in members])
+    keys = jax.numpy.stack([jax.random.split(jax.random.PRNGKey(m.seed))[0] for m in members])
+    ts = progs.init(keys, hyper)
+    ts, _ = progs.chunk(ts, hyper, True)
+    ts, _ = progs.chunk(ts, hyper, True)
+    # member 2: seed 0, lr 3e-4, alone
+    m = members[2]
+    single_tr = make_trainer(m.config)
+    single = Programs(single_tr)
+    s_hyper = single_tr.hyper()
+    s = single.init(jax.random.split(jax.random.PRNGKey(m.seed))[0], s_hyper)
+    s, _ = single.chunk(s, s_hyper, True)
+    s, _ = single.chunk(s, s_hyper, True)
+    # XLA batches the vmapped matmuls into other kernels than the single run's, so float32
+    # sums reassociate (~1e-7 relative per update); 40 updates fed back through a contact-rich
+    # simulation grow that to ~1e-4. Equality up to that, far below any two seeds' difference.
+    got = jax.tree.map(lambda x: x[2], ts.td3.actor)
+    jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=2e-3, atol=2e-4),
+                 got, s.td3.actor)
+    np.testing.assert_array_equal(ts.iteration[2], s.iteration)
+    # different seeds, same learning rate: clearly different parameters
+    by_seed = {mm.seed: i for i, mm in enumerate(members) if mm.values["td3.lr"] == 1e-3}
+    a = jax.tree.leaves(jax.tree.map(lambda x: x[by_seed[0]], ts.td3.actor))[0]
+    b = jax.tree.leaves(jax.tree.map(lambda x: x[by_seed[1]], ts.td3.actor))[0]
+    assert not np.allclose(a, b)
+
+
+def test_smoke_sweep_writes_summary_of_every_member(tmp_path):
+    out = tmp_path / "sweep"
+    subprocess.run([sys.executable, "-m", "vicjax.sweep", "--config", str(SMOKE), "--out",
+                    str(out)], check=True, cwd=ROOT, timeout=900)
+    with open(out / "summary.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 8
+    assert {"seed", "td3.lr", "env.controller", "success_rate", "episode_reward"} <= set(rows[0])
+    assert len(list((out / "members").glob("member_*.csv"))) == 8
+    assert (out / "learning_curves.png").stat().st_size > 10_000
