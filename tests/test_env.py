@@ -16,7 +16,7 @@ N = 4
 
 
 @functools.cache
-def _env(phase="lift", interface="admittance", obs="thesis", control_dt=0.04):
+def _env(phase="lift", interface="admittance", obs="rich", control_dt=0.04):
     cfg = E.EnvConfig(phase=phase, interface=interface, obs=obs, num_envs=N, control_dt=control_dt)
     env = E.LiftEnv.create(cfg)
     return env, jax.jit(env.reset), jax.jit(env.step)
@@ -28,7 +28,7 @@ def _params(env, **kw):
 
 
 def test_shapes_dtypes_and_key_determinism():
-    env, reset, step = _env(obs="rich")
+    env, reset, step = _env()
     p = _params(env)
     s0 = reset(jax.random.PRNGKey(0), p)
     assert s0.obs.shape == (N, 13) and s0.obs.dtype == jnp.float32
@@ -181,15 +181,27 @@ def test_bad_mass_range_names_the_field(lo, hi):
         E.check_params(E.EnvParams(mass_low=lo, mass_high=hi))
 
 
+def test_thesis_observation_is_position_and_goal():
+    cfg = E.EnvConfig(obs="thesis", num_envs=N)
+    assert cfg.obs_dim == 6
+    env, reset, _ = _env()
+    s = reset(jax.random.PRNGKey(0), _params(env))
+    # the rich observation starts with the thesis's: [p, x_d] scaled over the workspace
+    lo, hi = np.array(E.WORKSPACE_LOW), np.array(E.WORKSPACE_HIGH)
+    np.testing.assert_allclose(s.obs[:, 3:6], 2 * (np.asarray(s.goal) - lo) / (hi - lo) - 1,
+                               atol=1e-6)
+    assert np.all(np.abs(s.obs[:, :6]) <= 1.0 + 1e-6)
+
+
 def test_core_never_imports_flax_optax_brax():
     code = (
         "import sys, jax, jax.numpy as jnp\n"
         "from vicjax import env as E\n"
-        "cfg = E.EnvConfig(num_envs=1, control_dt=0.004)\n"
+        f"cfg = E.EnvConfig(num_envs={N}, control_dt=0.04, obs='rich')\n"
         "env = E.LiftEnv.create(cfg)\n"
-        "p = E.default_params(cfg)\n"
+        "p = E.default_params(cfg, law=E.dyn.LawParams(k_low=0.0, k_high=1200.0, xi=0.05))\n"
         "s = jax.jit(env.reset)(jax.random.PRNGKey(0), p)\n"
-        "s = jax.jit(env.step)(s, jnp.zeros((1, 3)), p)\n"
+        f"s = jax.jit(env.step)(s, jnp.zeros(({N}, 3)), p)\n"
         "jax.block_until_ready(s)\n"
         "bad = [m for m in ('flax', 'optax', 'brax') if m in sys.modules]\n"
         "assert not bad, bad\n"

@@ -1,6 +1,7 @@
 """The robot module against independent references: NumPy DH kinematics and gravity from the
 SPEC table, finite differences for J and J-dot qdot, and the law's own DH kinematics."""
 
+import functools
 from pathlib import Path
 
 import jax
@@ -84,6 +85,7 @@ def test_gravity_matches_numpy_sum_over_spec_masses(rng):
             np.testing.assert_allclose(g, ref, rtol=1e-6, atol=1e-9 * np.abs(ref).max())
 
 
+@functools.cache
 def _state_fn(r):
     def f(q, qd):
         qpos = jnp.asarray(r.mj_model.qpos0).at[r.arm_qpos].set(q)
