@@ -5,7 +5,8 @@ Registered names: `vicjax_lift` and `vicjax_approach`. Keyword arguments are Env
 (phase excepted) plus `params=EnvParams(...)`. Brax batches and resets with its own wrappers,
 so each Brax env is one vicjax environment; vicjax's own time limit and failure terminations
 still apply, and `info["truncation"]` tells Brax's trainers which episode ends to bootstrap
-through. Only this module imports brax: the core of vicjax never does.
+through. Only this module imports brax: the core of vicjax never does. Importing it restores
+`jax.device_put_replicated`, which Brax 0.14's trainers call and current jax has removed.
 """
 
 from __future__ import annotations
@@ -16,6 +17,26 @@ from brax import envs as brax_envs
 from brax.envs.base import State
 
 from vicjax import env as vic_env
+
+
+def _device_put_replicated(x, devices):
+    """What jax.device_put_replicated did: x stacked once per device along a new leading axis,
+    that axis sharded over `devices` (Brax 0.14's trainers still call it; jax removed it)."""
+    devices = list(devices)
+    mesh = jax.sharding.Mesh(devices, ("d",))
+    sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("d"))
+
+    def put(a):
+        a = jnp.asarray(a)
+        return jax.device_put(jnp.broadcast_to(a[None], (len(devices), *a.shape)), sharding)
+
+    return jax.tree.map(put, x)
+
+
+try:  # jax >= 0.10 raises AttributeError on the removed name; restore it for Brax only
+    jax.device_put_replicated  # noqa: B018
+except AttributeError:
+    jax.device_put_replicated = _device_put_replicated
 
 
 class VicjaxEnv(brax_envs.Env):
