@@ -21,10 +21,10 @@ from datetime import date
 from pathlib import Path
 
 import jax
-from mujoco import mjx
 
 from vicjax import dynamics as dyn
 from vicjax import env as vic_env
+from vicjax._mjx import mjx
 
 CONTROL_STEPS = 10  # control steps per timed call
 

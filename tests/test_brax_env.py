@@ -8,15 +8,18 @@ from brax import envs as brax_envs
 from brax.training.agents.ppo import networks as ppo_networks
 from brax.training.agents.ppo import train as ppo
 
-import vicjax.brax_env  # noqa: F401  (registers the environments)
+import vicjax.brax_env  # registers the environments
 
 
 def test_registered_and_steps():
     env = brax_envs.get_environment("vicjax_lift", control_dt=0.004)
+    assert isinstance(env, vicjax.brax_env.VicjaxEnv) and env.config.phase == "lift"
     assert env.observation_size == 6 and env.action_size == 3
-    s = jax.jit(env.reset)(jax.random.PRNGKey(0))
-    s = jax.jit(env.step)(s, jax.numpy.zeros(3))
-    assert s.obs.shape == (6,) and np.isfinite(float(s.reward))
+    assert brax_envs.get_environment("vicjax_approach").config.phase == "approach"
+    # shapes by tracing alone (the PPO test below runs the real thing)
+    s = jax.eval_shape(env.reset, jax.random.PRNGKey(0))
+    s = jax.eval_shape(env.step, s, jax.numpy.zeros(3))
+    assert s.obs.shape == (6,) and s.reward.shape == () and s.done.shape == ()
     assert {"success", "dropped", "dist_z", "mass"} <= set(s.metrics)
     assert "truncation" in s.info
 
@@ -46,3 +49,4 @@ def test_brax_ppo_runs_two_tiny_iterations():
     policy = make_policy(params, deterministic=True)
     action, _ = policy(jax.numpy.zeros(13), jax.random.PRNGKey(0))
     assert action.shape == (3,) and np.all(np.isfinite(action))
+    assert np.isfinite(float(metrics.get("training/sps", 0.0)))

@@ -25,7 +25,11 @@ def test_thesis_configs_carry_the_thesis_hyperparameters():
     t = cfg.td3
     assert (t.lr, t.gamma, t.tau, t.policy_delay, t.batch_size) == (3e-5, 0.9, 0.01, 3, 300)
     assert (t.warmup_steps, t.explore_noise, t.target_noise, t.target_noise_clip) == (
-        300, 0.1, 0.1, 0.2)
+        300,
+        0.1,
+        0.1,
+        0.2,
+    )
     assert t.buffer_size == 500_000 and cfg.train.iterations == 450 * 50
     assert cfg.env.k_range == (-1200.0, 1200.0) and cfg.env.xi == 10.0
     assert cfg.env_config().period == 0.2
@@ -35,9 +39,10 @@ def test_thesis_configs_carry_the_thesis_hyperparameters():
 
 
 def test_overrides_in_toml_syntax():
-    cfg = vcfg.load(ROOT / "experiments" / "smoke.toml",
-                    ["env.mass_range=[1.0, 2.0]", 'env.controller="pd"', "td3.lr=1e-4",
-                     "train.seed=7"])
+    cfg = vcfg.load(
+        ROOT / "experiments" / "smoke.toml",
+        ["env.mass_range=[1.0, 2.0]", 'env.controller="pd"', "td3.lr=1e-4", "train.seed=7"],
+    )
     assert cfg.env.mass_range == (1.0, 2.0) and cfg.env.controller == "pd"
     assert cfg.td3.lr == 1e-4 and cfg.train.seed == 7
     assert cfg.env_params().mass_high == 2.0 and cfg.td3_hparams().actor_lr == 1e-4

@@ -188,8 +188,9 @@ def test_thesis_observation_is_position_and_goal():
     s = reset(jax.random.PRNGKey(0), _params(env))
     # the rich observation starts with the thesis's: [p, x_d] scaled over the workspace
     lo, hi = np.array(E.WORKSPACE_LOW), np.array(E.WORKSPACE_HIGH)
-    np.testing.assert_allclose(s.obs[:, 3:6], 2 * (np.asarray(s.goal) - lo) / (hi - lo) - 1,
-                               atol=1e-6)
+    np.testing.assert_allclose(
+        s.obs[:, 3:6], 2 * (np.asarray(s.goal) - lo) / (hi - lo) - 1, atol=1e-6
+    )
     assert np.all(np.abs(s.obs[:, :6]) <= 1.0 + 1e-6)
 
 

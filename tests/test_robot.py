@@ -9,9 +9,9 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
-from mujoco import mjx
 
 from vicjax import kinematics, robot
+from vicjax._mjx import mjx
 
 from conftest import Q_HOME, SPEC_COM, SPEC_MASS, dh_frames, random_q
 

@@ -22,7 +22,11 @@ def test_grid_expands_as_written():
     members = sweep.expand(vcfg.load(SMOKE))
     assert len(members) == 2 * 2 * 2
     assert [(m.seed, m.values["td3.lr"], m.values["env.controller"]) for m in members[:4]] == [
-        (0, 1e-3, "vic"), (0, 1e-3, "pd"), (0, 3e-4, "vic"), (0, 3e-4, "pd")]
+        (0, 1e-3, "vic"),
+        (0, 1e-3, "pd"),
+        (0, 3e-4, "vic"),
+        (0, 3e-4, "pd"),
+    ]
     assert all(m.config.td3.lr == m.values["td3.lr"] for m in members)
     assert all(m.config.train.seed == m.seed for m in members)
     groups = sweep.group(members)
@@ -62,7 +66,7 @@ def test_member_equals_single_run_and_seeds_differ():
     ts = progs.init(keys, hyper)
     ts, _ = progs.chunk(ts, hyper, True)
     ts, _ = progs.chunk(ts, hyper, True)
-    # member 2: seed 0, lr 3e-4, alone
+    # member 2 (seed 1, lr 1e-3), alone
     m = members[2]
     single_tr = make_trainer(m.config)
     single = Programs(single_tr)
@@ -74,8 +78,9 @@ def test_member_equals_single_run_and_seeds_differ():
     # sums reassociate (~1e-7 relative per update); 40 updates fed back through a contact-rich
     # simulation grow that to ~1e-4. Equality up to that, far below any two seeds' difference.
     got = jax.tree.map(lambda x: x[2], ts.td3.actor)
-    jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=2e-3, atol=2e-4),
-                 got, s.td3.actor)
+    jax.tree.map(
+        lambda a, b: np.testing.assert_allclose(a, b, rtol=2e-3, atol=2e-4), got, s.td3.actor
+    )
     np.testing.assert_array_equal(ts.iteration[2], s.iteration)
     # different seeds, same learning rate: clearly different parameters
     by_seed = {mm.seed: i for i, mm in enumerate(members) if mm.values["td3.lr"] == 1e-3}
@@ -86,8 +91,12 @@ def test_member_equals_single_run_and_seeds_differ():
 
 def test_smoke_sweep_writes_summary_of_every_member(tmp_path):
     out = tmp_path / "sweep"
-    subprocess.run([sys.executable, "-m", "vicjax.sweep", "--config", str(SMOKE), "--out",
-                    str(out)], check=True, cwd=ROOT, timeout=900)
+    subprocess.run(
+        [sys.executable, "-m", "vicjax.sweep", "--config", str(SMOKE), "--out", str(out)],
+        check=True,
+        cwd=ROOT,
+        timeout=900,
+    )
     with open(out / "summary.csv") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 8

@@ -12,8 +12,10 @@ def test_scalars_round_trip(tmp_path):
     w.scalars(10, {"success_rate": 0.5, "episode_reward": -12.25})
     w.scalars(20, {"success_rate": 0.75})
     got = tb.read_scalars(w.path)
-    assert got == [(10, {"success_rate": 0.5, "episode_reward": -12.25}),
-                   (20, {"success_rate": 0.75})]
+    assert got == [
+        (10, {"success_rate": 0.5, "episode_reward": -12.25}),
+        (20, {"success_rate": 0.75}),
+    ]
     raw = bytearray(w.path.read_bytes())
     raw[-6] ^= 0xFF
     w.path.write_bytes(bytes(raw))

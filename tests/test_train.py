@@ -21,8 +21,14 @@ SMOKE = str(ROOT / "experiments" / "smoke.toml")
 
 
 def _train(*args, **kw):
-    return subprocess.Popen([sys.executable, "-m", "vicjax.train", *args], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, **kw)
+    return subprocess.Popen(
+        [sys.executable, "-m", "vicjax.train", *args],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        **kw,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -43,8 +49,15 @@ def test_smoke_run_writes_every_output(smoke_run):
     with open(out / "metrics.csv") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 4  # 40 iterations in chunks of 10
-    for col in ("env_steps", "wall_s", "episode_reward", "success_rate", "dist_x", "dist_y",
-                "dist_z"):
+    for col in (
+        "env_steps",
+        "wall_s",
+        "episode_reward",
+        "success_rate",
+        "dist_x",
+        "dist_y",
+        "dist_z",
+    ):
         assert col in rows[0]
     assert [int(r["env_steps"]) for r in rows] == [80, 160, 240, 320]
     events = list((out / "tb").glob("events.out.tfevents.*"))
@@ -168,3 +181,20 @@ def test_train_imports_no_flax_optax_brax():
         "assert not bad, bad\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)
+
+
+def test_evaluate_cli_writes_eval_and_plots(smoke_run, tmp_path):
+    out, _ = smoke_run
+    dest = tmp_path / "eval"
+    p = subprocess.run([sys.executable, "-m", "vicjax.evaluate", str(out), "--episodes", "8",
+                        "--out", str(dest)], cwd=ROOT, capture_output=True, text=True,
+                       timeout=900)
+    assert p.returncode == 0, p.stdout + p.stderr
+    ev = json.loads((dest / "eval.json").read_text())
+    assert ev["episodes"] >= 8 and ev["iteration"] == 40
+    assert set(ev["success_by_mass"]) == {"[1,2)", "[2,3)", "[3,4]"}
+    for png in ("trajectories.png", "distance_per_axis.png"):
+        assert (dest / png).stat().st_size > 10_000
+    bad = subprocess.run([sys.executable, "-m", "vicjax.evaluate", str(tmp_path / "none")],
+                         cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1

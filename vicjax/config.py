@@ -364,8 +364,14 @@ def _toml_value(v: Any) -> str:
     if isinstance(v, list | tuple):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
     if isinstance(v, dict):
-        return "{ " + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + " }"
+        return "{ " + ", ".join(f"{_toml_key(k)} = {_toml_value(x)}" for k, x in v.items()) + " }"
     raise TypeError(f"cannot write {v!r} as TOML")
+
+
+def _toml_key(k: str) -> str:
+    """A bare key where TOML allows one; quoted otherwise ("td3.lr" must not become a table)."""
+    bare = k and all(c.isalnum() or c in "_-" for c in k)
+    return k if bare else _toml_value(k)
 
 
 def to_toml(cfg: Config) -> str:
@@ -380,6 +386,6 @@ def to_toml(cfg: Config) -> str:
     if cfg.sweep:
         out.append("[sweep]")
         for k, v in cfg.sweep.items():
-            out.append(f"{_toml_value(k)} = {_toml_value(v)}")
+            out.append(f"{_toml_key(k)} = {_toml_value(v)}")
         out.append("")
     return "\n".join(out)

@@ -19,10 +19,10 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-from mujoco import mjx
 
 from vicjax import dynamics as dyn
 from vicjax import kinematics, robot
+from vicjax._mjx import mjx
 
 OBS_MODES = ("thesis", "rich")
 GOAL_MODES = ("thesis", "random")
@@ -213,8 +213,7 @@ class LiftEnv:
         qpos0 = jnp.asarray(r.mj_model.qpos0, dtype)
         ctrl = jnp.zeros((m.nu,), dtype)
         if cfg.phase == "lift":
-            q = dyn.ik_dls(kinematics.tcp_kinematics, q_home, cube, r_grasp, cfg.reset_ik_iters)
-            qpos = robot.grasp_qpos(r, q)
+            q, qpos = self._grasped(cube)
             # the grasp reached by IK, not the sampled point, is where the cube really sits
             cube = qpos[r.cube_qpos[:3]]
             if cfg.goal == "thesis":
@@ -264,6 +263,37 @@ class LiftEnv:
                 episode_length=jnp.zeros((), jnp.int32),
             ),
         )
+
+    def _grasped(self, point):
+        """(q, qpos): the arm by IK from q_home with its TCP at `point` in the grasp
+        orientation, the cube centred between the closed fingers there."""
+        dtype = self.robot.model.body_mass.dtype
+        q_home = jnp.asarray(kinematics.Q_HOME, dtype)
+        q = dyn.ik_dls(
+            kinematics.tcp_kinematics,
+            q_home,
+            point,
+            self._grasp_rotation(dtype),
+            self.cfg.reset_ik_iters,
+        )
+        return q, robot.grasp_qpos(self.robot, q)
+
+    def grasp_at(self, state: EnvState, points) -> EnvState:
+        """`state` with every environment's cube grasped at rest at `points` (B, 3), the fingers
+        squeezing; goals, masses and counters unchanged. For tests, demos and scripted
+        hand-overs (a scripted grasp between an approach and a lift policy)."""
+        r = self.robot
+
+        def one(d, point, goal, t, prev):
+            q, qpos = self._grasped(point)
+            ctrl = d.ctrl.at[r.finger_act].set(0.0)
+            if self.cfg.interface == "admittance":
+                ctrl = ctrl.at[r.arm_act].set(q)
+            d = d.replace(qpos=qpos, qvel=jnp.zeros_like(d.qvel), ctrl=ctrl)
+            return d, self._observe(d, goal, prev, t)
+
+        data, obs = jax.vmap(one)(state.data, points, state.goal, state.t, state.prev_action)
+        return state._replace(data=data, obs=obs, final_obs=obs)
 
     def _tcp(self, d: mjx.Data):
         """TCP position and velocity from qpos, qvel through the law's DH kinematics (equal to

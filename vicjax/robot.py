@@ -17,8 +17,8 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
-from mujoco import mjx
-from mujoco.mjx._src import support as mjx_support  # jac_dot is not re-exported by mjx
+
+from vicjax._mjx import jac_dot, mjx
 
 INTERFACES = ("admittance", "torque")
 ARM_JOINTS = ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3")
@@ -207,7 +207,7 @@ def arm_state(robot: Robot, m: mjx.Model, d: mjx.Data) -> ArmState:
     rot = d.site_xmat[robot.tcp_site].reshape(3, 3)
     jacp, jacr = mjx.jac(m, d, pos, robot.tcp_body)
     jac = jnp.concatenate([jacp[dof].T, jacr[dof].T], axis=0)
-    jdp, jdr = mjx_support.jac_dot(m, d, pos, robot.tcp_body)
+    jdp, jdr = jac_dot(m, d, pos, robot.tcp_body)
     qdot = d.qvel[dof]
     jdot_qdot = jnp.concatenate([jdp[dof].T @ qdot, jdr[dof].T @ qdot])
     mass = mjx.full_m(m, d)[jnp.ix_(dof, dof)]
