@@ -186,15 +186,24 @@ def test_train_imports_no_flax_optax_brax():
 def test_evaluate_cli_writes_eval_and_plots(smoke_run, tmp_path):
     out, _ = smoke_run
     dest = tmp_path / "eval"
-    p = subprocess.run([sys.executable, "-m", "vicjax.evaluate", str(out), "--episodes", "8",
-                        "--out", str(dest)], cwd=ROOT, capture_output=True, text=True,
-                       timeout=900)
+    p = subprocess.run(
+        [sys.executable, "-m", "vicjax.evaluate", str(out), "--episodes", "8", "--out", str(dest)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
     assert p.returncode == 0, p.stdout + p.stderr
     ev = json.loads((dest / "eval.json").read_text())
     assert ev["episodes"] >= 8 and ev["iteration"] == 40
     assert set(ev["success_by_mass"]) == {"[1,2)", "[2,3)", "[3,4]"}
     for png in ("trajectories.png", "distance_per_axis.png"):
         assert (dest / png).stat().st_size > 10_000
-    bad = subprocess.run([sys.executable, "-m", "vicjax.evaluate", str(tmp_path / "none")],
-                         cwd=ROOT, capture_output=True, text=True, timeout=300)
+    bad = subprocess.run(
+        [sys.executable, "-m", "vicjax.evaluate", str(tmp_path / "none")],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1
