@@ -61,7 +61,7 @@ def test_member_equals_single_run_and_seeds_differ():
     assert len(members) == 4
     trainer = make_trainer(members[0].config)
     progs = sweep.SweepPrograms(trainer)
-    hyper = sweep._stack([sweep.make_trainer_hyper(trainer, m.config) for m in members])
+    hyper = sweep._stack([sweep.member_hyper(m.config) for m in members])
     keys = jax.numpy.stack([jax.random.split(jax.random.PRNGKey(m.seed))[0] for m in members])
     ts = progs.init(keys, hyper)
     ts, _ = progs.chunk(ts, hyper, True)

@@ -28,7 +28,7 @@ import numpy as np
 
 from vicjax import config as vcfg
 from vicjax.train import METRIC_COLUMNS, summarise
-from vicjax.trainer import Trainer, make_trainer
+from vicjax.trainer import Hyper, Trainer, make_trainer
 
 # Keys a sweep may vary inside one vmapped program: they only reach Hyper (traced floats).
 TRACED_KEYS = {
@@ -173,7 +173,7 @@ def run_group(members: list[Member], log=print) -> list[list[dict]]:
     puts each member's deterministic evaluation in its last row."""
     trainer = make_trainer(members[0].config)
     progs = SweepPrograms(trainer)
-    hyper = _stack([make_trainer_hyper(trainer, m.config) for m in members])
+    hyper = _stack([member_hyper(m.config) for m in members])
     keys = jnp.stack([jax.random.split(jax.random.PRNGKey(m.seed))[0] for m in members])
     eval_keys = jnp.stack([jax.random.split(jax.random.PRNGKey(m.seed))[1] for m in members])
     cfg = members[0].config
@@ -215,9 +215,8 @@ def run_group(members: list[Member], log=print) -> list[list[dict]]:
     return rows
 
 
-def make_trainer_hyper(trainer: Trainer, cfg: vcfg.Config):
-    from vicjax.trainer import Hyper
-
+def member_hyper(cfg: vcfg.Config) -> Hyper:
+    """The traced hyperparameters of one member (what the vmapped program stacks)."""
     return Hyper(td3=cfg.td3_hparams(), env=cfg.env_params())
 
 
