@@ -19,6 +19,7 @@ import mujoco
 import numpy as np
 
 from vicjax._mjx import jac_dot, mjx
+from vicjax.kinematics import tcp_pose
 
 INTERFACES = ("admittance", "torque")
 ARM_JOINTS = ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3")
@@ -254,8 +255,6 @@ def grasp_qpos(robot: Robot, q_arm, squeeze: float = 5e-4):
     The fingers start `squeeze` metres inside the cube faces so the grip is loaded from the
     first step. q_arm must put the TCP in the grasp orientation (fingers parallel to the faces).
     """
-    from vicjax.kinematics import tcp_pose
-
     p, _ = tcp_pose(q_arm)
     qpos = jnp.asarray(robot.mj_model.qpos0, dtype=q_arm.dtype)
     qpos = qpos.at[robot.arm_qpos].set(q_arm)
