@@ -7,7 +7,8 @@ physics steps per second, for several batch sizes, in one run on one device.
 Raw: the same scene (with the interface's actuators), a batch of grasped-cube states, fixed
 controls, `jax.vmap(mjx.step)` scanned for as many physics steps as the env does per call.
 Env: `LiftEnv.step` (law, IK or per-substep torque law, substeps, reward, auto-reset) with
-random actions, for a chunk of control steps. Compile time is reported apart from run time.
+random actions, for a chunk of control steps. Compile time is reported apart from run time
+(compile times are of programs compiled side by side in threads, so each is an upper bound).
 Prints a table and writes JSON.
 """
 
@@ -17,6 +18,7 @@ import argparse
 import json
 import platform
 import time
+from concurrent.futures import ThreadPoolExecutor
 from datetime import date
 from pathlib import Path
 
@@ -29,59 +31,75 @@ from vicjax._mjx import mjx
 CONTROL_STEPS = 10  # control steps per timed call
 
 
-def _time(fn, *args, repeats=3):
-    t0 = time.perf_counter()
-    out = jax.block_until_ready(fn(*args))
-    compile_s = time.perf_counter() - t0
+def _best(fn, *args, repeats=3):
+    jax.block_until_ready(fn(*args))  # warm (already compiled)
     best = float("inf")
     for _ in range(repeats):
         t0 = time.perf_counter()
-        out = jax.block_until_ready(fn(*args))
+        jax.block_until_ready(fn(*args))
         best = min(best, time.perf_counter() - t0)
-    return compile_s, best, out
+    return best
 
 
-def bench(interface: str, n: int, control_dt: float) -> dict:
-    cfg = vic_env.EnvConfig(
-        phase="lift", interface=interface, obs="rich", num_envs=n, control_dt=control_dt
-    )
-    env = vic_env.LiftEnv.create(cfg)
-    law = dyn.LawParams(k_low=0.0, k_high=1200.0, xi=0.1)
-    params = vic_env.default_params(cfg, law=law)
-    state = jax.jit(env.reset)(jax.random.PRNGKey(0), params)
-    physics_steps = CONTROL_STEPS * cfg.substeps * n
+class Case:
+    """One (interface, batch) pair: its env, reset state and the two programs to time."""
 
-    m = env.robot.model
+    def __init__(self, interface: str, n: int, control_dt: float):
+        self.interface, self.n = interface, n
+        cfg = vic_env.EnvConfig(
+            phase="lift", interface=interface, obs="rich", num_envs=n, control_dt=control_dt
+        )
+        self.cfg = cfg
+        env = vic_env.LiftEnv.create(cfg)
+        law = dyn.LawParams(k_low=0.0, k_high=1500.0, xi=0.2)
+        params = vic_env.default_params(cfg, law=law)
+        m = env.robot.model
+        steps = CONTROL_STEPS * cfg.substeps
 
-    @jax.jit
-    def raw(d):
-        def body(dd, _):
-            return jax.vmap(mjx.step, in_axes=(None, 0))(m, dd), None
+        def reset(key):
+            return env.reset(key, params)
 
-        return jax.lax.scan(body, d, None, length=CONTROL_STEPS * cfg.substeps)[0]
+        def raw(d):
+            def body(dd, _):
+                return jax.vmap(mjx.step, in_axes=(None, 0))(m, dd), None
 
-    c_raw, t_raw, _ = _time(raw, state.data)
+            return jax.lax.scan(body, d, None, length=steps)[0]
 
-    @jax.jit
-    def run_env(s, key):
-        def body(carry, k):
-            a = jax.random.uniform(k, (n, 3), minval=-1.0, maxval=1.0)
-            return env.step(carry, a, params), None
+        def run_env(s, key):
+            def body(carry, k):
+                a = jax.random.uniform(k, (n, 3), minval=-1.0, maxval=1.0)
+                return env.step(carry, a, params), None
 
-        return jax.lax.scan(body, s, jax.random.split(key, CONTROL_STEPS))[0]
+            return jax.lax.scan(body, s, jax.random.split(key, CONTROL_STEPS))[0]
 
-    c_env, t_env, _ = _time(run_env, state, jax.random.PRNGKey(1))
-    return {
-        "interface": interface,
-        "num_envs": n,
-        "substeps": cfg.substeps,
-        "physics_dt": cfg.physics_dt,
-        "raw_steps_per_s": physics_steps / t_raw,
-        "env_steps_per_s": physics_steps / t_env,
-        "ratio": t_raw / t_env,
-        "raw_compile_s": c_raw,
-        "env_compile_s": c_env,
-    }
+        self.fns = {"reset": reset, "raw": raw, "env": run_env}
+        key = jax.random.PRNGKey(0)
+        shape = jax.eval_shape(reset, key)
+        self.args = {"reset": (key,), "raw": (shape.data,), "env": (shape, key)}
+        self.compiled: dict = {}
+        self.compile_s: dict = {}
+
+    def compile(self, name: str) -> None:
+        t0 = time.perf_counter()
+        self.compiled[name] = jax.jit(self.fns[name]).lower(*self.args[name]).compile()
+        self.compile_s[name] = time.perf_counter() - t0
+
+    def measure(self) -> dict:
+        state = jax.block_until_ready(self.compiled["reset"](jax.random.PRNGKey(0)))
+        t_raw = _best(self.compiled["raw"], state.data)
+        t_env = _best(self.compiled["env"], state, jax.random.PRNGKey(1))
+        physics_steps = CONTROL_STEPS * self.cfg.substeps * self.n
+        return {
+            "interface": self.interface,
+            "num_envs": self.n,
+            "substeps": self.cfg.substeps,
+            "physics_dt": self.cfg.physics_dt,
+            "raw_steps_per_s": physics_steps / t_raw,
+            "env_steps_per_s": physics_steps / t_env,
+            "ratio": t_raw / t_env,
+            "raw_compile_s": self.compile_s["raw"],
+            "env_compile_s": self.compile_s["env"],
+        }
 
 
 def main(argv=None):
@@ -90,23 +108,36 @@ def main(argv=None):
     ap.add_argument("--interface", nargs="+", default=["admittance", "torque"])
     ap.add_argument("--control-dt", type=float, default=0.1)
     ap.add_argument("--out", default="results/bench/env_throughput.json")
+    ap.add_argument(
+        "--compile-threads",
+        type=int,
+        default=8,
+        help="XLA compiles the programs in parallel threads first (compile time is CPU time, "
+        "and a fresh GPU machine has many cores); timing then runs one program at a time",
+    )
     args = ap.parse_args(argv)
+    cases = [Case(i, n, args.control_dt) for i in args.interface for n in args.envs]
+    t0 = time.perf_counter()
+    with ThreadPoolExecutor(args.compile_threads) as pool:
+        jobs = [pool.submit(c.compile, name) for c in cases for name in ("env", "raw", "reset")]
+        for j in jobs:
+            j.result()
+    print(f"compiled {3 * len(cases)} programs in {time.perf_counter() - t0:.0f} s", flush=True)
     rows = []
     print(
         f"{'interface':<11} {'envs':>6} {'raw steps/s':>13} {'env steps/s':>13} {'env/raw':>8}"
         f" {'compile raw/env s':>18}",
         flush=True,
     )
-    for interface in args.interface:
-        for n in args.envs:
-            r = bench(interface, n, args.control_dt)
-            rows.append(r)
-            print(
-                f"{interface:<11} {n:>6} {r['raw_steps_per_s']:>13,.0f} "
-                f"{r['env_steps_per_s']:>13,.0f} {r['ratio']:>8.2f} "
-                f"{r['raw_compile_s']:>8.1f}/{r['env_compile_s']:<8.1f}",
-                flush=True,
-            )
+    for case in cases:
+        r = case.measure()
+        rows.append(r)
+        print(
+            f"{case.interface:<11} {case.n:>6} {r['raw_steps_per_s']:>13,.0f} "
+            f"{r['env_steps_per_s']:>13,.0f} {r['ratio']:>8.2f} "
+            f"{r['raw_compile_s']:>8.1f}/{r['env_compile_s']:<8.1f}",
+            flush=True,
+        )
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     result = {

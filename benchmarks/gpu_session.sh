@@ -1,18 +1,52 @@
 #!/usr/bin/env bash
-# One GPU session's measurements, in order of priority, each under its own time limit:
-# the environment throughput table, then the lift training run. Writes everything to $OUT.
+# One GPU session's work, in parts, each under its own time limit; everything goes to $OUT.
 # Usage (on the GPU machine, after installing the MuJoCo wheels):
-#   bash benchmarks/gpu_session.sh BENCH_SECONDS TRAIN_SECONDS
+#   bash benchmarks/gpu_session.sh bench-train   # env throughput, lift + approach, full pick
+#   bash benchmarks/gpu_session.sh study         # the thesis study (one sweep command)
+#   bash benchmarks/gpu_session.sh perf          # sweep scaling, train throughput, time to 95%
 set -u
 out=${OUT:-results/gpu}
 mkdir -p "$out"
 export PYTHONUNBUFFERED=1
-nvidia-smi --query-gpu=name,memory.total --format=csv | tee "$out/gpu.txt"
+nvidia-smi --query-gpu=name,memory.total --format=csv | tee -a "$out/gpu.txt"
 date -u | tee -a "$out/gpu.txt"
-timeout "${1:-300}" python3 benchmarks/env_throughput.py --envs 1024 4096 16384 \
-    --interface torque admittance --out "$out/env_throughput.json" 2>&1 | grep -v warp \
-    | tee "$out/bench.log"
-timeout "${2:-240}" python3 -m vicjax.train --config experiments/lift_vic.toml --out /tmp/lift \
-    2>&1 | grep -v warp | tee "$out/train.log" | tail -30
-cp /tmp/lift/metrics.csv /tmp/lift/eval.json /tmp/lift/config.toml "$out/" 2>/dev/null
-ls /tmp/lift
+quiet() { grep -v -i warp; }
+case "${1:-bench-train}" in
+bench-train)
+    timeout 230 python3 benchmarks/env_throughput.py --envs 1024 4096 16384 \
+        --interface torque admittance --out "$out/env_throughput.json" 2>&1 | quiet \
+        | tee "$out/bench.log"
+    # the two trainings share the GPU (their compiles overlap on the CPU cores)
+    export XLA_PYTHON_CLIENT_MEM_FRACTION=0.45
+    timeout 240 python3 -m vicjax.train --config experiments/lift_vic.toml --out /tmp/lift \
+        > "$out/train_lift.log" 2>&1 &
+    timeout 240 python3 -m vicjax.train --config experiments/approach_vic.toml \
+        --out /tmp/approach > "$out/train_approach.log" 2>&1
+    wait
+    for r in lift approach; do
+        mkdir -p "$out/$r"
+        cp /tmp/$r/metrics.csv /tmp/$r/eval.json /tmp/$r/config.toml "$out/$r/" 2>/dev/null
+        tail -4 "$out/train_$r.log" | quiet
+    done
+    unset XLA_PYTHON_CLIENT_MEM_FRACTION
+    timeout 100 python3 -m vicjax.pick --approach /tmp/approach --lift /tmp/lift \
+        --episodes 4096 --out "$out/pick.json" 2>&1 | quiet | tail -3
+    timeout 60 python3 -m vicjax.evaluate /tmp/lift --episodes 4096 --out "$out/lift_eval" \
+        2>&1 | quiet | tail -2
+    ;;
+study)
+    # the machine hands back only a few files: the study's folder travels as one archive
+    timeout "${2:-560}" python3 -m vicjax.sweep --config experiments/thesis_study.toml \
+        --out /tmp/thesis_study 2>&1 | quiet | tee "$out/study.log" | tail -40
+    tar -czf "$out/thesis_study.tar.gz" -C /tmp thesis_study
+    ;;
+perf)
+    timeout 150 python3 benchmarks/sweep_scaling.py --out "$out/sweep_scaling.json" 2>&1 \
+        | quiet | tee "$out/sweep_scaling.log"
+    timeout 150 python3 benchmarks/train_throughput.py --out "$out/train_throughput.json" \
+        2>&1 | quiet | tee "$out/train_throughput.log"
+    timeout 240 python3 benchmarks/time_to_success.py --out "$out/time_to_success.json" 2>&1 \
+        | quiet | tee "$out/time_to_success.log"
+    ;;
+esac
+ls "$out"

@@ -79,6 +79,25 @@ def test_fixed_ignores_action():
     np.testing.assert_allclose(a.k, [480, 480, 480, P.k_rot, P.k_rot, P.k_rot])
 
 
+def test_traced_controller_index_equals_the_named_controller():
+    """One program for vic, fixed and pd: a traced index selects exactly the named law."""
+    mass, jac, bias, grav, jdq, xdot, err, action = _inputs(3)
+    ts = dyn.task_space(jac, mass, bias, grav, jdq)
+    limit = jnp.full(6, 1e6)  # no clipping, so the three laws stay apart
+
+    @jax.jit
+    def by_index(idx):
+        return dyn.torque_command(idx, action, err, xdot, ts, jac, limit, P)
+
+    for i, name in enumerate(dyn.CONTROLLERS):
+        want = dyn.torque_command(name, action, err, xdot, ts, jac, limit, P)
+        np.testing.assert_array_equal(by_index(jnp.int32(i)), want)
+    assert by_index._cache_size() == 1
+    # the three really differ, so the check above could fail
+    outs = [np.asarray(by_index(jnp.int32(i))) for i in range(3)]
+    assert not np.allclose(outs[0], outs[1]) and not np.allclose(outs[0], outs[2])
+
+
 def test_action_map_endpoints_shapes_and_signs():
     p = P._replace(k_low=100.0, k_high=1200.0, xi=0.5)
     lo = dyn.impedance("vic", -jnp.ones(3), p)

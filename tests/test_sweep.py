@@ -30,8 +30,11 @@ def test_grid_expands_as_written():
     assert all(m.config.td3.lr == m.values["td3.lr"] for m in members)
     assert all(m.config.train.seed == m.seed for m in members)
     groups = sweep.group(members)
-    assert len(groups) == 2  # vic and pd; seeds and lr vary inside one program
-    assert {m.config.env.controller for m in groups[0]} == {"vic"}
+    assert len(groups) == 1  # seeds, lr and the (traced) controller vary inside one program
+    assert {m.config.env.controller for m in groups[0]} == {"vic", "pd"}
+    # a structural key splits the members into programs
+    split = sweep.expand(vcfg.load(SMOKE, ['sweep.grid={"env.obs"=["thesis","rich"]}']))
+    assert [len(g) for g in sweep.group(split)] == [2, 2]
 
 
 @pytest.mark.parametrize(
@@ -40,6 +43,7 @@ def test_grid_expands_as_written():
         ('seeds = [0]\ngrid = { "td3.lrr" = [1.0] }', "unknown or unsweepable key 'td3.lrr'"),
         ('seeds = [0]\ngrid = { "td3.lr" = [] }', r"sweep\.grid\.td3\.lr must be a non-empty"),
         ('seeds = [0]\ngrid = { "td3.tau" = ["fast"] }', "'fast' is not numeric"),
+        ('seeds = [0]\ngrid = { "env.controller" = ["vik"] }', "'vik' is not one of"),
         ("seeds = []", r"sweep\.seeds must be a non-empty list"),
         ("seeds = [0]\nbogus = 1", r"unknown key sweep\.bogus"),
     ],
@@ -56,18 +60,19 @@ def test_bad_sweep_spec_exits_2_naming_it(tmp_path, sweep_toml, match, capsys):
 
 
 def test_member_equals_single_run_and_seeds_differ():
-    cfg = vcfg.load(SMOKE, ['env.controller="vic"'])
-    members = [m for m in sweep.expand(cfg) if m.values["env.controller"] == "vic"]
-    assert len(members) == 4
+    members = sweep.expand(vcfg.load(SMOKE))
+    assert len(members) == 8 and sweep.traced_controller(members)
     trainer = make_trainer(members[0].config)
     progs = sweep.SweepPrograms(trainer)
-    hyper = sweep._stack([sweep.member_hyper(m.config) for m in members])
+    hyper = sweep._stack([sweep.member_hyper(m.config, True) for m in members])
     keys = jax.numpy.stack([jax.random.split(jax.random.PRNGKey(m.seed))[0] for m in members])
     ts = progs.init(keys, hyper)
     ts, _ = progs.chunk(ts, hyper, True)
     ts, _ = progs.chunk(ts, hyper, True)
-    # member 2 (seed 1, lr 1e-3), alone
-    m = members[2]
+    # member 5 (seed 1, lr 1e-3, pd through the traced index), alone with pd compiled in
+    i = 5
+    m = members[i]
+    assert (m.seed, m.values["td3.lr"], m.values["env.controller"]) == (1, 1e-3, "pd")
     single_tr = make_trainer(m.config)
     single = Programs(single_tr)
     s_hyper = single_tr.hyper()
@@ -77,13 +82,17 @@ def test_member_equals_single_run_and_seeds_differ():
     # XLA batches the vmapped matmuls into other kernels than the single run's, so float32
     # sums reassociate (~1e-7 relative per update); 40 updates fed back through a contact-rich
     # simulation grow that to ~1e-4. Equality up to that, far below any two seeds' difference.
-    got = jax.tree.map(lambda x: x[2], ts.td3.actor)
+    got = jax.tree.map(lambda x: x[i], ts.td3.actor)
     jax.tree.map(
         lambda a, b: np.testing.assert_allclose(a, b, rtol=2e-3, atol=2e-4), got, s.td3.actor
     )
-    np.testing.assert_array_equal(ts.iteration[2], s.iteration)
-    # different seeds, same learning rate: clearly different parameters
-    by_seed = {mm.seed: i for i, mm in enumerate(members) if mm.values["td3.lr"] == 1e-3}
+    np.testing.assert_array_equal(ts.iteration[i], s.iteration)
+    # different seeds, same learning rate and controller: clearly different parameters
+    by_seed = {
+        mm.seed: j
+        for j, mm in enumerate(members)
+        if mm.values["td3.lr"] == 1e-3 and mm.values["env.controller"] == "vic"
+    }
     a = jax.tree.leaves(jax.tree.map(lambda x: x[by_seed[0]], ts.td3.actor))[0]
     b = jax.tree.leaves(jax.tree.map(lambda x: x[by_seed[1]], ts.td3.actor))[0]
     assert not np.allclose(a, b)

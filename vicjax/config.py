@@ -341,6 +341,14 @@ def from_dict(raw: dict, overrides: typing.Sequence[str] = ()) -> Config:
     return cfg
 
 
+def as_raw(cfg: Config) -> dict:
+    """The [env], [td3], [train] sections as plain TOML-like tables (for from_dict)."""
+    raw = {n: dataclasses.asdict(getattr(cfg, n)) for n in SECTIONS}
+    return {
+        n: {k: list(v) if isinstance(v, tuple) else v for k, v in s.items()} for n, s in raw.items()
+    }
+
+
 def load(path: str | Path, overrides: typing.Sequence[str] = ()) -> Config:
     path = Path(path)
     if not path.is_file():

@@ -6,9 +6,10 @@ acceleration with the lift-phase weight term (Eq. 3.1, 3.2), acceleration to a c
 command (Eq. 3.3), damped-least-squares IK that holds the grasp orientation, and the torque
 interface tau = J^T W with torque limits.
 
-Every function works on unbatched arrays (one arm) and is jittable and vmappable; string
-arguments (controller, phase) are static. Nothing here imports MuJoCo: `vicjax.env` turns
-simulator state into these inputs.
+Every function works on unbatched arrays (one arm) and is jittable and vmappable; `phase` is a
+static string; `controller` is either a static name or a traced integer index into CONTROLLERS
+(so a sweep can vmap vic, fixed and pd through one compiled program). Nothing here imports
+MuJoCo: `vicjax.env` turns simulator state into these inputs.
 """
 
 from __future__ import annotations
@@ -75,28 +76,46 @@ def action_to_stiffness(action, k_low, k_high):
     return k_low + 0.5 * (a + 1.0) * (k_high - k_low)
 
 
-def impedance(controller: str, action, p: LawParams) -> Impedance:
-    """K(t) = diag(k_x, k_y, k_z, k_r, k_r, k_r) and D(t) = xi K(t) (Eq. 3.4)."""
-    _check_controller(controller)
-    if controller == "fixed":
-        k_trans = jnp.full((3,), p.k_fixed, dtype=jnp.result_type(action))
-    else:
-        k_trans = action_to_stiffness(action, p.k_low, p.k_high)
+def _by_controller(controller, vic, fixed, pd):
+    """The value for `controller`: chosen in Python for a name, by `where` for a traced index
+    (all three branches are cheap array expressions, so computing them all costs nothing)."""
+    if isinstance(controller, str):
+        _check_controller(controller)
+        return {"vic": vic, "fixed": fixed, "pd": pd}[controller]()
+    idx = jnp.asarray(controller)
+    return jnp.where(idx == 0, vic(), jnp.where(idx == 1, fixed(), pd()))
+
+
+def impedance(controller, action, p: LawParams) -> Impedance:
+    """K(t) = diag(k_x, k_y, k_z, k_r, k_r, k_r) and D(t) = xi K(t) (Eq. 3.4). `fixed` ignores
+    the action and uses k_fixed on every axis."""
+
+    def learned():
+        return action_to_stiffness(action, p.k_low, p.k_high)
+
+    def constant():
+        return jnp.full((3,), p.k_fixed, dtype=jnp.result_type(action))
+
+    k_trans = _by_controller(controller, learned, constant, learned)
     k = jnp.concatenate([k_trans, jnp.full((3,), p.k_rot, dtype=k_trans.dtype)])
     return Impedance(k=k, d=p.xi * k)
 
 
-def control_wrench(controller: str, err, xdot, ts: TaskSpace, imp: Impedance):
+def control_wrench(controller, err, xdot, ts: TaskSpace, imp: Impedance):
     """W of the three controllers; err = x_d - x (position and orientation error), xdot = J qdot.
 
     vic, fixed: W = mu xdot + gamma + K (x_d - x) - D xdot   (Eq. 2.13)
     pd:         W = K (x_d - x) - D xdot                      (thesis "variable PD")
     """
-    _check_controller(controller)
     spring_damper = imp.k * err - imp.d * xdot
-    if controller == "pd":
+
+    def model_based():
+        return ts.mu_xdot + ts.gamma + spring_damper
+
+    def plain():
         return spring_damper
-    return ts.mu_xdot + ts.gamma + spring_damper
+
+    return _by_controller(controller, model_based, model_based, plain)
 
 
 def weight_wrench(phase: str, cube_mass, gravity: float = GRAVITY):
@@ -159,7 +178,7 @@ def _check_controller(controller: str) -> None:
 
 
 def admittance_position(
-    controller: str,
+    controller,
     phase: str,
     action,
     err,
@@ -180,9 +199,7 @@ def admittance_position(
     return position_command(pos, xdot[:3], acc[:3], dt, p.d_max, box_low, box_high)
 
 
-def torque_command(
-    controller: str, action, err, xdot, ts: TaskSpace, jac, torque_limit, p: LawParams
-):
+def torque_command(controller, action, err, xdot, ts: TaskSpace, jac, torque_limit, p: LawParams):
     """The whole `torque` interface: tau = clip(J^T W) with W of Eq. 2.13; the cube's weight is
     not subtracted, it acts through the physics."""
     imp = impedance(controller, action, p)

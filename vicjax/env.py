@@ -111,6 +111,10 @@ class EnvParams(NamedTuple):
     success_bonus: float = 2000.0
     axis_bonus: float = 200.0
     drop_dist: float = 0.03  # m; cube centre farther than this from the TCP: dropped
+    # None: EnvConfig.controller, fixed at compile time. An int32 index into
+    # dynamics.CONTROLLERS: the controller is traced, so one program serves vic, fixed and pd
+    # (a sweep vmaps over it).
+    controller: jax.Array | None = None
 
 
 def default_params(cfg: EnvConfig, **overrides) -> EnvParams:
@@ -323,14 +327,16 @@ class LiftEnv:
         xdot = s.jac @ s.qdot
         return s, err, xdot
 
-    def _control(self, m, d, goal, mass, action, law: dyn.LawParams) -> mjx.Data:
+    def _control(self, m, d, goal, mass, action, params: EnvParams) -> mjx.Data:
         """One control period: the law, then cfg.substeps physics steps."""
         cfg, r = self.cfg, self.robot
+        law = params.law
+        controller = cfg.controller if params.controller is None else params.controller
         if cfg.interface == "admittance":
             s, err, xdot = self._law_inputs(m, robot.refresh_arm(m, d), goal)
             ts = dyn.task_space(s.jac, s.mass, s.bias, s.grav, s.jdot_qdot, law.singular_damping)
             p_c = dyn.admittance_position(
-                cfg.controller,
+                controller,
                 cfg.phase,
                 action,
                 err,
@@ -361,7 +367,7 @@ class LiftEnv:
         def torque(dd):
             s, err, xdot = self._law_inputs(m, dd, goal)
             ts = dyn.task_space(s.jac, s.mass, s.bias, s.grav, s.jdot_qdot, law.singular_damping)
-            tau = dyn.torque_command(cfg.controller, action, err, xdot, ts, s.jac, limit, law)
+            tau = dyn.torque_command(controller, action, err, xdot, ts, s.jac, limit, law)
             return dd.ctrl.at[r.arm_act].set(tau)
 
         return jax.lax.fori_loop(
@@ -373,7 +379,7 @@ class LiftEnv:
         key, k_reset = jax.random.split(state.key)
         action = jnp.clip(action, -1.0, 1.0)
         m = self._model(state.mass)
-        d = self._control(m, state.data, state.goal, state.mass, action, params.law)
+        d = self._control(m, state.data, state.goal, state.mass, action, params)
 
         diverged = ~(jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel)))
         diverged |= jnp.any(jnp.abs(d.qvel[r.arm_dof]) > MAX_JOINT_SPEED)

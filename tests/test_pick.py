@@ -1,0 +1,69 @@
+"""The full pick chains an approach policy, the scripted grasp and a lift policy."""
+
+import json
+
+import jax
+import numpy as np
+
+from vicjax import checkpoint as ckpt
+from vicjax import config as vcfg
+from vicjax import pick
+from vicjax.train import Programs
+from vicjax.trainer import make_trainer
+
+from test_train import SMOKE
+
+
+def _fake_run(path, phase):
+    """A run folder holding an initialised (untrained) policy: config.toml and a checkpoint."""
+    cfg = vcfg.load(SMOKE, [f'env.phase="{phase}"'])
+    tr = make_trainer(cfg)
+    ts = Programs(tr).init(jax.random.PRNGKey(0), tr.hyper())
+    path.mkdir(parents=True)
+    (path / "config.toml").write_text(vcfg.to_toml(cfg))
+    meta = {"chunk": 0, "iteration": 0, "wall_s": 0.0, "seed": 0}
+    ckpt.save(path / "checkpoints" / "last.npz", ts, meta)
+    return path
+
+
+def test_pick_chains_stages_and_reports_by_mass(tmp_path, capsys):
+    a = _fake_run(tmp_path / "approach", "approach")
+    lift = _fake_run(tmp_path / "lift", "lift")
+    # the runs the wrong way round: refused with one line, nothing written
+    assert pick.main(["--approach", str(lift), "--lift", str(a), "--episodes", "4"]) == 2
+    assert "env.phase is 'lift'" in capsys.readouterr().err
+    assert not (a / "pick.json").exists()
+
+    out = tmp_path / "pick.json"
+    assert (
+        pick.main(["--approach", str(a), "--lift", str(lift), "--episodes", "6", "--out", str(out)])
+        == 0
+    )
+    res = json.loads(out.read_text())
+    assert res["episodes"] == 6
+    assert sum(b["episodes"] for b in res["success_by_mass"].values()) == 6
+    for k in ("full", "approach", "grasp", "lift"):
+        assert 0.0 <= res[f"{k}_success_rate"] <= 1.0
+    assert res["full_success_rate"] <= min(res["grasp_success_rate"], res["lift_success_rate"])
+    assert res["grasp_success_rate"] <= res["approach_success_rate"]
+
+
+def test_pick_stage_logic():
+    """grasp needs a successful approach inside the finger clearance; full needs grasp and lift."""
+    out = {
+        "mass": np.array([1.5, 2.5, 3.5, 3.9]),
+        "approach": np.array([True, True, False, True]),
+        "grasp": np.array([True, False, False, True]),
+        "lift": np.array([True, True, True, False]),
+        "full": np.array([True, False, False, False]),
+        "lateral_m": np.array([0.0, 0.03, 0.0, 0.01]),
+    }
+    res = pick.summarise(out)
+    assert res["full_success_rate"] == 0.25
+    assert res["success_by_mass"]["3_4kg"] == {
+        "episodes": 2,
+        "full": 0.0,
+        "approach": 0.5,
+        "lift": 0.5,
+    }
+    assert res["lift_success_given_grasp"] == 0.5

@@ -1,0 +1,168 @@
+"""`python -m vicjax.pick --approach RUN_DIR --lift RUN_DIR [--episodes N] [--out FILE]`
+
+The full pick: a trained approach policy brings the open gripper to the cube, a scripted grasp
+closes it there, and a trained lift policy lifts the cube to the lift goal. Reports full-task
+success by cube-mass bin, and each stage's success, as JSON (default `pick.json` in the lift
+run's folder).
+
+Owns the chaining only; both policies come from their runs' checkpoints and both stages run in
+their runs' own environments (phase, interface, controller, control period), with `episodes`
+environments side by side. The cube's mass is the lift episode's; the approach episode uses the
+same mass, so the arm meets the same cube it lifts.
+
+The scripted grasp succeeds where the approach ended successfully (within its success radius of
+the grasp point) with the TCP laterally inside the fingers' clearance around the cube (an open
+finger's travel minus the cube's half size): then the cube is grasped at rest where the
+approach found it, the fingers squeezing, and the lift episode starts from there.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+
+from vicjax import checkpoint as ckpt
+from vicjax import config as vcfg
+from vicjax import env as vic_env
+from vicjax.td3 import td3_act
+from vicjax.train import Programs
+from vicjax.trainer import MASS_BINS, make_trainer
+
+BIN_NAMES = ("1_2kg", "2_3kg", "3_4kg")
+
+
+def load_policy(run_dir: Path, num_envs: int):
+    """(trainer with num_envs environments, the run's actor parameters, its Hyper)."""
+    cfg = vcfg.load(run_dir / "config.toml")
+    path = run_dir / "checkpoints" / "last.npz"
+    trainer = make_trainer(cfg)
+    progs = Programs(trainer)
+    hyper = trainer.hyper()
+    template = jax.eval_shape(progs.init, jax.random.PRNGKey(0), hyper)
+    ts, meta = ckpt.load(path, template)
+    actor = jax.tree.map(jnp.asarray, ts.td3.actor)
+    wide = make_trainer(vcfg.from_dict(vcfg.as_raw(cfg), [f"env.num_envs={num_envs}"]))
+    return wide, actor, hyper, int(meta["iteration"])
+
+
+def _first_episode(env, state, actor, params):
+    """Runs each environment's first episode with the greedy policy; returns (success, the TCP
+    position where it ended (B, 3), the goal it had (B, 3))."""
+    lo, hi = jnp.asarray(vic_env.WORKSPACE_LOW), jnp.asarray(vic_env.WORKSPACE_HIGH)
+    n = env.cfg.num_envs
+    goal0 = state.goal
+
+    def body(carry, _):
+        s, live, ok, end = carry
+        nxt = env.step(s, td3_act(actor, s.obs), params)
+        m = nxt.metrics
+        p = lo + (nxt.final_obs[:, :3] + 1.0) * (hi - lo) / 2.0
+        ended = live & m.done
+        ok = ok | (ended & m.success)
+        end = jnp.where(ended[:, None], p, end)
+        return (nxt, live & ~m.done, ok, end), None
+
+    init = (state, jnp.ones(n, bool), jnp.zeros(n, bool), jnp.zeros((n, 3)))
+    (_, _, ok, end), _ = jax.lax.scan(body, init, None, length=env.cfg.episode_steps)
+    return ok, end, goal0
+
+
+def make_pick(approach, lift):
+    """A jittable `pick(key, actor_a, actor_l, hyper_a, hyper_l)` -> per-environment arrays."""
+    env_a, env_l = approach.env, lift.env
+    r = env_l.robot
+    clearance = float(r.finger_open) - float(r.cube_half)
+
+    def pick(key, actor_a, actor_l, hyper_a, hyper_l):
+        k_a, k_l = jax.random.split(key)
+        s_l = env_l.reset(k_l, hyper_l.env)
+        s_a = env_a.reset(k_a, hyper_a.env)._replace(mass=s_l.mass)
+        ok_a, tcp, cube = _first_episode(env_a, s_a, actor_a, hyper_a.env)
+        lateral = jnp.linalg.norm((tcp - cube)[:, :2], axis=-1)
+        grasped = ok_a & (lateral <= clearance)
+        s_l = env_l.grasp_at(s_l, cube)
+        ok_l, _, _ = _first_episode(env_l, s_l, actor_l, hyper_l.env)
+        return {
+            "mass": s_l.mass,
+            "approach": ok_a,
+            "grasp": grasped,
+            "lift": ok_l,
+            "full": grasped & ok_l,
+            "lateral_m": lateral,
+        }
+
+    return pick
+
+
+def summarise(out: dict) -> dict:
+    o = jax.device_get(out)
+    mass = o["mass"]
+    res: dict = {"episodes": int(mass.shape[0])}
+    for k in ("full", "approach", "grasp", "lift"):
+        res[f"{k}_success_rate"] = float(o[k].mean())
+    res["lift_success_given_grasp"] = (
+        float(o["lift"][o["grasp"]].mean()) if o["grasp"].any() else float("nan")
+    )
+    by = {}
+    for name, (lo, hi) in zip(BIN_NAMES, MASS_BINS, strict=True):
+        sel = (mass >= lo) & ((mass < hi) | (hi == MASS_BINS[-1][1]))
+        by[name] = {
+            "episodes": int(sel.sum()),
+            "full": float(o["full"][sel].mean()) if sel.any() else float("nan"),
+            "approach": float(o["approach"][sel].mean()) if sel.any() else float("nan"),
+            "lift": float(o["lift"][sel].mean()) if sel.any() else float("nan"),
+        }
+    res["success_by_mass"] = by
+    res["mean_lateral_offset_m"] = float(o["lateral_m"].mean())
+    return res
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m vicjax.pick", description=__doc__.split("\n")[0])
+    ap.add_argument("--approach", required=True, help="run folder of a trained approach policy")
+    ap.add_argument("--lift", required=True, help="run folder of a trained lift policy")
+    ap.add_argument("--episodes", type=int, default=1024)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", default=None, help="JSON file (default LIFT_RUN/pick.json)")
+    args = ap.parse_args(argv)
+    try:
+        if args.episodes < 1:
+            raise vcfg.ConfigError(f"--episodes must be >= 1, got {args.episodes}")
+        approach = load_policy(Path(args.approach), args.episodes)
+        lift = load_policy(Path(args.lift), args.episodes)
+        for run, want in ((approach, "approach"), (lift, "lift")):
+            if run[0].env.cfg.phase != want:
+                raise vcfg.ConfigError(
+                    f"--{want}: the run's env.phase is {run[0].env.cfg.phase!r}, not {want!r}"
+                )
+    except (vcfg.ConfigError, ckpt.CheckpointError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    pick = jax.jit(make_pick(approach[0], lift[0]))
+    out = pick(jax.random.PRNGKey(args.seed), approach[1], lift[1], approach[2], lift[2])
+    res = summarise(out)
+    res.update(
+        approach_run=str(args.approach),
+        lift_run=str(args.lift),
+        approach_iteration=approach[3],
+        lift_iteration=lift[3],
+    )
+    path = Path(args.out) if args.out else Path(args.lift) / "pick.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(res, indent=2) + "\n")
+    bins = ", ".join(f"{k} {v['full']:.2f}" for k, v in res["success_by_mass"].items())
+    print(
+        f"full pick success {res['full_success_rate']:.3f} ({bins}); approach "
+        f"{res['approach_success_rate']:.3f}, grasp {res['grasp_success_rate']:.3f}, lift "
+        f"{res['lift_success_rate']:.3f}; wrote {path}"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
