@@ -4,14 +4,13 @@ import json
 
 import jax
 import numpy as np
+from test_train import SMOKE
 
 from vicjax import checkpoint as ckpt
 from vicjax import config as vcfg
 from vicjax import pick
 from vicjax.train import Programs
 from vicjax.trainer import make_trainer
-
-from test_train import SMOKE
 
 
 def _fake_run(path, phase):

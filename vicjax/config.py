@@ -84,6 +84,9 @@ class TrainSection:
     chunk: int = 50  # iterations per jitted chunk between host-side logging
     checkpoint_every: int = 10  # chunks
     eval_episodes: int = 256
+    # devices a run spreads over (0: every visible one): a single run shards its environment
+    # batch (learner replicated, gradients averaged); a sweep shards its members
+    devices: int = 1
 
 
 @dataclasses.dataclass(frozen=True)
@@ -200,6 +203,7 @@ RANGES = {
     "train.chunk": _range(1, 1 << 20),
     "train.checkpoint_every": _range(1, 1 << 20),
     "train.eval_episodes": _range(1, 1 << 24),
+    "train.devices": _range(0, 4096),
 }
 
 

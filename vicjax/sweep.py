@@ -28,6 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from vicjax import config as vcfg
+from vicjax import parallel
 from vicjax.dynamics import CONTROLLERS
 from vicjax.train import METRIC_COLUMNS, summarise
 from vicjax.trainer import Hyper, Trainer, make_trainer
@@ -209,13 +210,16 @@ def _stack(trees):
 
 
 class SweepPrograms:
-    """One vmapped, jitted training program for a group of members that share static config."""
+    """One vmapped, jitted training program for a group of members that share static config.
+    With a sharding (over a mesh's "members" axis), every output keeps the members split."""
 
-    def __init__(self, trainer: Trainer):
+    def __init__(self, trainer: Trainer, sharding=None):
         self.trainer = trainer
-        self.init = jax.jit(jax.vmap(trainer.init))
-        self.chunk = jax.jit(jax.vmap(trainer.chunk, in_axes=(0, 0, None)), donate_argnums=0)
-        self.eval_start = jax.jit(jax.vmap(trainer.eval_start))
+        self.sharding = sharding
+        out = {} if sharding is None else {"out_shardings": sharding}
+        self.init = jax.jit(jax.vmap(trainer.init), **out)
+        self.chunk = jax.jit(jax.vmap(trainer.chunk, in_axes=(0, 0, None)), donate_argnums=0, **out)
+        self.eval_start = jax.jit(jax.vmap(trainer.eval_start), **out)
 
 
 class Compiled(NamedTuple):
@@ -229,24 +233,40 @@ class Compiled(NamedTuple):
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Group:
-    """One program's members with their stacked hyperparameters and keys."""
+    """One program's members with their stacked hyperparameters and keys. With several
+    devices the stacks are padded to a multiple of the device count by repeating the last
+    member; `padding` says how many, and their results are dropped."""
 
     members: list[Member]
     progs: SweepPrograms
     hyper: Hyper
     keys: jax.Array
     eval_keys: jax.Array
+    padding: int = 0
 
 
 def prepare(members: list[Member]) -> Group:
     traced = traced_controller(members)
-    seeds = [jax.random.split(jax.random.PRNGKey(m.seed)) for m in members]
+    try:
+        devices = parallel.resolve(members[0].config.train.devices)
+    except parallel.DeviceError as err:
+        raise vcfg.ConfigError(str(err)) from None
+    stacked = members + [members[-1]] * (parallel.padded(len(members), len(devices)) - len(members))
+    seeds = [jax.random.split(jax.random.PRNGKey(m.seed)) for m in stacked]
+    hyper = _stack([member_hyper(m.config, traced) for m in stacked])
+    keys = jnp.stack([k[0] for k in seeds])
+    eval_keys = jnp.stack([k[1] for k in seeds])
+    sharding = None
+    if len(devices) > 1:
+        sharding = parallel.leading(parallel.mesh(devices, "members"))
+        hyper, keys, eval_keys = parallel.place((hyper, keys, eval_keys), sharding)
     return Group(
         members=members,
-        progs=SweepPrograms(make_trainer(members[0].config)),
-        hyper=_stack([member_hyper(m.config, traced) for m in members]),
-        keys=jnp.stack([k[0] for k in seeds]),
-        eval_keys=jnp.stack([k[1] for k in seeds]),
+        progs=SweepPrograms(make_trainer(members[0].config), sharding),
+        hyper=hyper,
+        keys=keys,
+        eval_keys=eval_keys,
+        padding=len(stacked) - len(members),
     )
 
 
@@ -255,6 +275,10 @@ def compile_group(g: Group) -> Compiled:
     once: compilation is CPU work, and the GPU machine has many cores)."""
     t0 = time.perf_counter()
     ts = jax.eval_shape(g.progs.init, g.keys, g.hyper)
+    if g.progs.sharding is not None:
+        ts = jax.tree.map(
+            lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=g.progs.sharding), ts
+        )
     init = g.progs.init.lower(g.keys, g.hyper).compile()
     chunk = g.progs.chunk.lower(ts, g.hyper, True).compile()
     eval_start = g.progs.eval_start.lower(ts, g.eval_keys, g.hyper).compile()
@@ -441,8 +465,20 @@ def main(argv=None) -> int:
         return 2
     out = Path(args.out) if args.out else Path("runs") / Path(args.config).stem
     swept = swept_keys(cfg)
-    groups = [prepare(g) for g in group(members)]
+    try:
+        groups = [prepare(g) for g in group(members)]
+    except vcfg.ConfigError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
     print(f"{len(members)} members in {len(groups)} program(s)", flush=True)
+    for gi, g in enumerate(groups):
+        if g.padding:
+            print(
+                f"program {gi + 1}: {len(g.members)} members padded to "
+                f"{len(g.members) + g.padding} for train.devices (the last member repeated; "
+                "the repeats are dropped from the outputs)",
+                flush=True,
+            )
     t0 = time.perf_counter()
     with ThreadPoolExecutor(max(1, min(len(groups), args.compile_threads))) as pool:
         compiled = list(pool.map(compile_group, groups))

@@ -24,6 +24,7 @@ import jax.numpy as jnp
 
 from vicjax import checkpoint as ckpt
 from vicjax import config as vcfg
+from vicjax import parallel
 from vicjax.tb import SummaryWriter
 from vicjax.trainer import MASS_BINS, ChunkStats, Trainer, TrainState, make_trainer
 
@@ -93,13 +94,25 @@ def add_stats(a: ChunkStats, b: ChunkStats) -> ChunkStats:
 
 
 class Programs:
-    """The jitted entry points of one trainer, compiled once each."""
+    """The jitted entry points of one trainer, compiled once each. With a mesh, the
+    environment batch is spread over its devices and everything else is replicated."""
 
-    def __init__(self, trainer: Trainer):
+    def __init__(self, trainer: Trainer, mesh=None):
         self.trainer = trainer
+        self.mesh = mesh
         self.init = jax.jit(trainer.init)
         self.chunk = jax.jit(trainer.chunk, donate_argnums=0)
         self.eval_start = jax.jit(trainer.eval_start)
+
+    def place(self, ts: TrainState) -> TrainState:
+        """ts laid out over the mesh (unchanged without one)."""
+        if self.mesh is None:
+            return ts
+        split, rep = parallel.leading(self.mesh), parallel.replicated(self.mesh)
+        ts = parallel.place(ts, rep)
+        return ts._replace(
+            env=parallel.place(ts.env, split), episodes=parallel.place(ts.episodes, split)
+        )
 
     def evaluate(self, ts: TrainState, hyper, key, episodes: int) -> dict:
         """Deterministic policy, fresh episodes: the first episode of every environment,
@@ -109,7 +122,7 @@ class Programs:
         total = None
         for k in jax.random.split(key, rounds):
             # copy: the chunk donates its input, and ts must survive evaluation
-            ev = self.eval_start(jax.tree.map(jnp.copy, ts), k, hyper)
+            ev = self.place(self.eval_start(jax.tree.map(jnp.copy, ts), k, hyper))
             for _ in range(tr.eval_chunks):
                 ev, stats = self.chunk(ev, hyper, False)
                 total = stats if total is None else add_stats(total, stats)
@@ -166,6 +179,7 @@ def parse_args(argv):
 def prepare(args) -> tuple[vcfg.Config, Path, dict | None]:
     """Everything that can fail on bad input, before anything is written or compiled."""
     cfg = vcfg.load(args.config, args.set)
+    device_mesh(cfg)
     out = Path(args.out) if args.out else Path("runs") / Path(args.config).stem
     meta = None
     if args.resume:
@@ -192,9 +206,35 @@ def _with_iterations(prev: vcfg.Config, cfg: vcfg.Config) -> vcfg.Config:
     )
 
 
+def device_mesh(cfg: vcfg.Config):
+    """The mesh that `train.devices` asks for, or None for one device; refuses requests the
+    machine or the batch sizes cannot meet (a ConfigError naming the field)."""
+    try:
+        devices = parallel.resolve(cfg.train.devices)
+    except parallel.DeviceError as err:
+        raise vcfg.ConfigError(str(err)) from None
+    if len(devices) == 1:
+        return None
+    n = len(devices)
+    for field, v in (("env.num_envs", cfg.env.num_envs), ("td3.batch_size", cfg.td3.batch_size)):
+        if v % n:
+            raise vcfg.ConfigError(
+                f"{field} ({v}) must be a multiple of the {n} devices of train.devices"
+            )
+    return parallel.mesh(devices, "envs")
+
+
+def make_programs(cfg: vcfg.Config) -> Programs:
+    """The run's programs, spread over `train.devices` devices when that is more than one."""
+    m = device_mesh(cfg)
+    if m is None:
+        return Programs(make_trainer(cfg))
+    return Programs(make_trainer(cfg, batch_sharding=parallel.leading(m)), mesh=m)
+
+
 def run(cfg: vcfg.Config, out: Path, meta: dict | None, quiet: bool = False) -> dict:
-    trainer = make_trainer(cfg)
-    progs = Programs(trainer)
+    progs = make_programs(cfg)
+    trainer = progs.trainer
     hyper = trainer.hyper()
     n_chunks = math.ceil(cfg.train.iterations / cfg.train.chunk)
     key = jax.random.PRNGKey(cfg.train.seed)
@@ -204,11 +244,11 @@ def run(cfg: vcfg.Config, out: Path, meta: dict | None, quiet: bool = False) -> 
     template = jax.eval_shape(progs.init, k_init, hyper)
     if meta is not None:
         ts, meta = ckpt.load(_ckpt_path(out), template)
-        ts = jax.tree.map(jnp.asarray, ts)
+        ts = progs.place(jax.tree.map(jnp.asarray, ts))
         start_chunk = int(meta["chunk"]) + 1
         wall_offset = float(meta["wall_s"])
     else:
-        ts = progs.init(k_init, hyper)
+        ts = progs.place(progs.init(k_init, hyper))
         start_chunk = 0
         wall_offset = 0.0
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -79,6 +79,10 @@ class Trainer:
     config: Config
     env: vic_env.LiftEnv
     td3_cfg: TD3Config
+    # Set when the environment batch is spread over devices: each sampled TD3 batch is split
+    # the same way, so every device differentiates its share and XLA's all-reduce averages
+    # the gradients; the learner stays replicated.
+    batch_sharding: Any = None
 
     @property
     def num_envs(self) -> int:
@@ -152,6 +156,8 @@ class Trainer:
             def one(c, k):
                 k_sample, k_td3 = jax.random.split(k)
                 batch = replay_sample(replay, k_sample, t3.batch_size)
+                if self.batch_sharding is not None:
+                    batch = jax.lax.with_sharding_constraint(batch, self.batch_sharding)
                 c, info = td3_update(c, batch, k_td3, self.td3_cfg, hyper.td3)
                 return c, info
 
@@ -209,6 +215,8 @@ class Trainer:
         return math.ceil(self.env.cfg.episode_steps / self.config.train.chunk)
 
 
-def make_trainer(config: Config) -> Trainer:
+def make_trainer(config: Config, batch_sharding: Any = None) -> Trainer:
     env = vic_env.LiftEnv.create(config.env_config())
-    return Trainer(config=config, env=env, td3_cfg=config.td3_config())
+    return Trainer(
+        config=config, env=env, td3_cfg=config.td3_config(), batch_sharding=batch_sharding
+    )

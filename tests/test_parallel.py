@@ -1,0 +1,42 @@
+"""Several devices: a sharded sweep and a sharded training run equal the unsharded ones (four
+CPU host devices in a subprocess, since the device count is fixed when jax starts)."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from vicjax import config as vcfg
+from vicjax import parallel
+from vicjax.train import device_mesh
+
+ROOT = Path(__file__).resolve().parents[1]
+SMOKE = ROOT / "experiments" / "smoke.toml"
+SMOKE_SWEEP = ROOT / "experiments" / "smoke_sweep.toml"
+
+
+def test_sharded_sweep_and_training_equal_unsharded():
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4")
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), str(ROOT / "tests"), env.get("PYTHONPATH", "")])
+    p = subprocess.run(
+        [sys.executable, str(ROOT / "tests" / "_sharded_check.py"), str(SMOKE), str(SMOKE_SWEEP)],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=ROOT,
+        timeout=1200,
+    )
+    assert p.returncode == 0, p.stderr[-4000:]
+    assert json.loads(p.stdout.strip().splitlines()[-1])["ok"]
+
+
+def test_device_requests_refused_naming_the_field():
+    with pytest.raises(vcfg.ConfigError, match="train.devices = 64"):
+        device_mesh(vcfg.load(SMOKE, ["train.devices=64"]))
+    with pytest.raises(vcfg.ConfigError, match=r"train\.devices must lie in"):
+        vcfg.load(SMOKE, ["train.devices=-1"])
+    assert device_mesh(vcfg.load(SMOKE)) is None
+    assert parallel.padded(6, 4) == 8 and parallel.padded(8, 4) == 8
