@@ -16,8 +16,14 @@ TINY = ["train.iterations=4", "train.chunk=4"]
 assert len(jax.devices()) == 4, jax.devices()
 
 
+LR = vcfg.load(SMOKE).td3.lr
+
+
 def close(a, b):
-    jax.tree.map(lambda x, y: np.testing.assert_allclose(x, y, rtol=2e-3, atol=2e-4), a, b)
+    """Equal up to float32 reassociation (a split batch, an all-reduce) as Adam passes it on:
+    where a gradient is ~0 the noise can flip its sign and move a weight by up to ~lr in one
+    update, so two Adam steps' worth (see test_sweep's member test)."""
+    jax.tree.map(lambda x, y: np.testing.assert_allclose(x, y, rtol=2e-3, atol=2 * LR), a, b)
 
 
 def n_devices(x):
@@ -44,7 +50,9 @@ assert not np.allclose(leaf[0], leaf[1])  # different seeds stay different
 
 # ---- one run, its 8 environments over 4 devices, learner replicated ---------------------------
 def train_state(devices):
-    cfg = vcfg.load(SMOKE, [*TINY, f"train.devices={devices}"])
+    # smoke.toml as it is: the one-device program is then the one test_train compiles, which
+    # the session's persistent XLA cache may already hold
+    cfg = vcfg.load(SMOKE, [f"train.devices={devices}"])
     progs = make_programs(cfg)
     hyper = progs.trainer.hyper()
     ts = progs.place(progs.init(jax.random.PRNGKey(3), hyper))

@@ -80,12 +80,22 @@ def test_member_equals_single_run_and_seeds_differ():
     s, _ = single.chunk(s, s_hyper, True)
     s, _ = single.chunk(s, s_hyper, True)
     # XLA batches the vmapped matmuls into other kernels than the single run's, so float32
-    # sums reassociate (~1e-7 relative per update); 40 updates fed back through a contact-rich
-    # simulation grow that to ~1e-4. Equality up to that, far below any two seeds' difference.
+    # sums reassociate (~1e-7 relative). Adam divides each step by sqrt(v): where a gradient
+    # component is ~0, that noise can flip its sign and move the weight by up to ~lr in one
+    # update (measured here: up to 1.0e-3 = lr after 2 chunks, while the environments' random
+    # warm-up and resets agree bitwise). So: equal to within two Adam steps, and 20 times
+    # closer to the single run than to the same member with the other seed.
+    lr = m.config.td3.lr
     got = jax.tree.map(lambda x: x[i], ts.td3.actor)
     jax.tree.map(
-        lambda a, b: np.testing.assert_allclose(a, b, rtol=2e-3, atol=2e-4), got, s.td3.actor
+        lambda a, b: np.testing.assert_allclose(a, b, rtol=2e-3, atol=2 * lr), got, s.td3.actor
     )
+    other = next(j for j, mm in enumerate(members) if mm.values == m.values and mm.seed != m.seed)
+    flat = [
+        np.concatenate([np.ravel(x) for x in jax.tree.leaves(t)])
+        for t in (got, s.td3.actor, jax.tree.map(lambda x: x[other], ts.td3.actor))
+    ]
+    assert np.linalg.norm(flat[0] - flat[1]) < np.linalg.norm(flat[0] - flat[2]) / 20
     np.testing.assert_array_equal(ts.iteration[i], s.iteration)
     # different seeds, same learning rate and controller: clearly different parameters
     by_seed = {
