@@ -1,5 +1,5 @@
 """Run by test_parallel.py in a subprocess with four host devices: a sharded sweep and a
-sharded training run against their one-device counterparts. Prints one JSON line."""
+sharded training run against the same training run on one device. Prints one JSON line."""
 
 import json
 import sys
@@ -11,12 +11,9 @@ from vicjax import config as vcfg
 from vicjax import sweep
 from vicjax.train import make_programs
 
-SMOKE, SMOKE_SWEEP = sys.argv[1], sys.argv[2]
-TINY = ["train.iterations=4", "train.chunk=4"]
+SMOKE_SWEEP = sys.argv[1]
 assert len(jax.devices()) == 4, jax.devices()
-
-
-LR = vcfg.load(SMOKE).td3.lr
+LR = vcfg.load(SMOKE_SWEEP).td3.lr
 
 
 def close(a, b):
@@ -30,45 +27,38 @@ def n_devices(x):
     return len(x.sharding.device_set)
 
 
-# ---- a sweep of 3 members over 4 devices: padded to 4, members split over the devices -------
-def sweep_actor(devices):
-    over = [*TINY, f"train.devices={devices}", "sweep.seeds=[0, 1, 2]", "sweep.grid={}"]
-    g = sweep.prepare(sweep.expand(vcfg.load(SMOKE_SWEEP, over)))
-    ts = g.progs.init(g.keys, g.hyper)
-    ts, _ = g.progs.chunk(ts, g.hyper, True)
-    return g, ts
-
-
-g1, one = sweep_actor(1)
-g4, four = sweep_actor(4)
-assert g1.padding == 0 and g4.padding == 1
-leaf = jax.tree.leaves(four.td3.actor)[0]
-assert n_devices(leaf) == 4 and leaf.shape[0] == 4
-close(jax.tree.map(lambda x: x[:3], four.td3.actor), one.td3.actor)
-assert not np.allclose(leaf[0], leaf[1])  # different seeds stay different
-
-
-# ---- one run, its 8 environments over 4 devices, learner replicated ---------------------------
-def train_state(devices):
-    # smoke.toml as it is: the one-device program is then the one test_train compiles, which
-    # the session's persistent XLA cache may already hold
-    cfg = vcfg.load(SMOKE, [f"train.devices={devices}"])
+def train_state(devices, seed=0):
+    """One chunk of the plain training run (`python -m vicjax.train`'s programs and keys)."""
+    cfg = vcfg.load(SMOKE_SWEEP, [f"train.devices={devices}", f"train.seed={seed}"])
     progs = make_programs(cfg)
     hyper = progs.trainer.hyper()
-    ts = progs.place(progs.init(jax.random.PRNGKey(3), hyper))
-    ts, stats = progs.chunk(ts, hyper, True)
-    return ts, stats
+    k_init = jax.random.split(jax.random.PRNGKey(seed))[0]
+    ts = progs.place(progs.init(k_init, hyper))
+    return progs.chunk(ts, hyper, True)
 
 
-t1, s1 = train_state(1)
-t4, s4 = train_state(4)
+one, s1 = train_state(1)
+
+# ---- a sweep of 3 seeds over 4 devices: padded to 4, members split over the devices ---------
+over = ["train.devices=4", "sweep.seeds=[0, 1, 2]", "sweep.grid={}"]
+g = sweep.prepare(sweep.expand(vcfg.load(SMOKE_SWEEP, over)))
+assert g.padding == 1
+ts = g.progs.init(g.keys, g.hyper)
+ts, _ = g.progs.chunk(ts, g.hyper, True)
+leaf = jax.tree.leaves(ts.td3.actor)[0]
+assert n_devices(leaf) == 4 and leaf.shape[0] == 4
+close(jax.tree.map(lambda x: x[0], ts.td3.actor), one.td3.actor)  # member 0 is seed 0
+assert not np.allclose(leaf[0], leaf[1], atol=10 * LR)  # different seeds stay different
+
+# ---- the same run, its 8 environments over 4 devices, learner replicated ---------------------
+four, s4 = train_state(4)
 assert float(s4.updates) > 0 and float(s4.updates) == float(s1.updates)
-assert n_devices(t4.env.data.qpos) == 4
-w = jax.tree.leaves(t4.td3.actor)[0]
+assert n_devices(four.env.data.qpos) == 4
+w = jax.tree.leaves(four.td3.actor)[0]
 assert w.sharding.is_fully_replicated and n_devices(w) == 4
-close(t4.td3.actor, t1.td3.actor)
-close(t4.td3.critic1, t1.td3.critic1)
+close(four.td3.actor, one.td3.actor)
+close(four.td3.critic1, one.td3.critic1)
 # the actions come from actors equal up to the all-reduce's float32 reassociation, and contact
 # amplifies that: the states agree to well under a millimetre (and a milliradian)
-np.testing.assert_allclose(t4.env.data.qpos, t1.env.data.qpos, rtol=0, atol=1e-3)
+np.testing.assert_allclose(four.env.data.qpos, one.env.data.qpos, rtol=0, atol=1e-3)
 print(json.dumps({"ok": True, "updates": float(s4.updates)}))

@@ -22,7 +22,7 @@ def test_sharded_sweep_and_training_equal_unsharded():
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4")
     env["PYTHONPATH"] = os.pathsep.join([str(ROOT), str(ROOT / "tests"), env.get("PYTHONPATH", "")])
     p = subprocess.run(
-        [sys.executable, str(ROOT / "tests" / "_sharded_check.py"), str(SMOKE), str(SMOKE_SWEEP)],
+        [sys.executable, str(ROOT / "tests" / "_sharded_check.py"), str(SMOKE_SWEEP)],
         capture_output=True,
         text=True,
         env=env,
