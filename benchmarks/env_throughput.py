@@ -15,14 +15,11 @@ Prints a table and writes JSON.
 from __future__ import annotations
 
 import argparse
-import json
-import platform
 import time
 from concurrent.futures import ThreadPoolExecutor
-from datetime import date
-from pathlib import Path
 
 import jax
+from _report import write_json
 
 from vicjax import dynamics as dyn
 from vicjax import env as vic_env
@@ -138,18 +135,7 @@ def main(argv=None):
             f"{r['raw_compile_s']:>8.1f}/{r['env_compile_s']:<8.1f}",
             flush=True,
         )
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    result = {
-        "date": date.today().isoformat(),
-        "device": jax.devices()[0].device_kind,
-        "jax": jax.__version__,
-        "python": platform.python_version(),
-        "control_steps_per_call": CONTROL_STEPS,
-        "rows": rows,
-    }
-    out.write_text(json.dumps(result, indent=2) + "\n")
-    print(f"wrote {out}")
+    write_json(args.out, control_steps_per_call=CONTROL_STEPS, rows=rows)
 
 
 if __name__ == "__main__":

@@ -14,13 +14,10 @@ reported apart). Prints a table and writes JSON.
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from concurrent.futures import ThreadPoolExecutor
-from datetime import date
-from pathlib import Path
 
-import jax
+from _report import write_json
 
 from vicjax import config as vcfg
 from vicjax import sweep
@@ -84,22 +81,7 @@ def main(argv=None):
             f"{r['members']:>8} {r['train_and_eval_s']:>8.1f} {r['ratio_to_first']:>13.2f} "
             f"{r['compile_s']:>10.1f}"
         )
-    path = Path(args.out)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(
-        json.dumps(
-            {
-                "date": date.today().isoformat(),
-                "device": jax.devices()[0].device_kind,
-                "jax": jax.__version__,
-                "config": args.config,
-                "rows": rows,
-            },
-            indent=2,
-        )
-        + "\n"
-    )
-    print(f"wrote {path}")
+    write_json(args.out, config=args.config, rows=rows)
 
 
 if __name__ == "__main__":

@@ -16,13 +16,11 @@ writes JSON.
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import time
-from datetime import date
-from pathlib import Path
 
 import jax
+from _report import write_json
 
 from vicjax import config as vcfg
 from vicjax.train import Programs
@@ -103,26 +101,15 @@ def main(argv=None):
             f"{train:>16.1f} {train + compile_s + r['init_s']:>16.1f} "
             f"{last['success_rate']:>8.3f}"
         )
-    path = Path(args.out)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(
-        json.dumps(
-            {
-                "date": date.today().isoformat(),
-                "device": jax.devices()[0].device_kind,
-                "jax": jax.__version__,
-                "config": args.config,
-                "overrides": args.set,
-                "target": args.target,
-                "compile_s": compile_s,
-                "steady_chunk_s": steady,
-                "runs": runs,
-            },
-            indent=2,
-        )
-        + "\n"
+    write_json(
+        args.out,
+        config=args.config,
+        overrides=args.set,
+        target=args.target,
+        compile_s=compile_s,
+        steady_chunk_s=steady,
+        runs=runs,
     )
-    print(f"wrote {path}")
 
 
 if __name__ == "__main__":

@@ -15,12 +15,10 @@ over the batch; it includes the replay buffer). Prints a table and writes JSON.
 from __future__ import annotations
 
 import argparse
-import json
 import time
-from datetime import date
-from pathlib import Path
 
 import jax
+from _report import write_json
 
 from vicjax import config as vcfg
 from vicjax._mjx import mjx
@@ -116,22 +114,7 @@ def main(argv=None):
             f"{r['peak_bytes'] / 2**30:>9.2f} {r['peak_bytes_per_env'] / 1024:>8.1f}",
             flush=True,
         )
-    path = Path(args.out)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(
-        json.dumps(
-            {
-                "date": date.today().isoformat(),
-                "device": jax.devices()[0].device_kind,
-                "jax": jax.__version__,
-                "config": args.config,
-                "rows": rows,
-            },
-            indent=2,
-        )
-        + "\n"
-    )
-    print(f"wrote {path}")
+    write_json(args.out, config=args.config, rows=rows)
 
 
 if __name__ == "__main__":
