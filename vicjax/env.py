@@ -305,6 +305,12 @@ class LiftEnv:
         p, _, jac = kinematics.tcp_kinematics(d.qpos[self.robot.arm_qpos])
         return p, jac[:3] @ d.qvel[self.robot.arm_dof]
 
+    @staticmethod
+    def obs_position(obs):
+        """The TCP position (m) an observation carries: its first three entries unscaled."""
+        lo, hi = jnp.asarray(WORKSPACE_LOW), jnp.asarray(WORKSPACE_HIGH)
+        return lo + (obs[..., :3] + 1.0) * (hi - lo) / 2.0
+
     def _observe(self, d: mjx.Data, goal, prev_action, t):
         """thesis: [p, x_d] scaled over the workspace to [-1, 1]; rich adds pdot (m/s), the
         previous action and the elapsed fraction of the episode."""

@@ -20,7 +20,6 @@ import numpy as np
 
 from vicjax import checkpoint as ckpt
 from vicjax import config as vcfg
-from vicjax import env as vic_env
 from vicjax.td3 import td3_act
 from vicjax.train import Programs
 from vicjax.trainer import make_trainer
@@ -31,17 +30,13 @@ def rollout(trainer, ts, hyper, key):
     (B, 3), per-axis distances (T, B, 3), done flags (T, B) and masses (B,)."""
     env = trainer.env
     s0 = env.reset(key, hyper.env)
-    lo, hi = jnp.asarray(vic_env.WORKSPACE_LOW), jnp.asarray(vic_env.WORKSPACE_HIGH)
-
-    def unscale(o):
-        return lo + (o[..., :3] + 1.0) * (hi - lo) / 2.0
 
     def body(s, _):
         nxt = env.step(s, td3_act(ts.td3.actor, s.obs), hyper.env)
-        return nxt, (unscale(nxt.final_obs), nxt.metrics.dist, nxt.metrics.done)
+        return nxt, (env.obs_position(nxt.final_obs), nxt.metrics.dist, nxt.metrics.done)
 
     _, (pos, dist, done) = jax.lax.scan(body, s0, None, length=env.cfg.episode_steps)
-    pos = jnp.concatenate([unscale(s0.obs)[None], pos], axis=0)
+    pos = jnp.concatenate([env.obs_position(s0.obs)[None], pos], axis=0)
     return pos, s0.goal, dist, done, s0.mass
 
 

@@ -45,10 +45,6 @@ def replicated(m: Mesh) -> NamedSharding:
     return NamedSharding(m, PartitionSpec())
 
 
-def place(tree, sharding):
-    return jax.device_put(tree, sharding)
-
-
 def padded(n: int, devices: int) -> int:
     """The smallest multiple of `devices` that holds n."""
     return -(-n // devices) * devices

@@ -22,38 +22,40 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 
 from vicjax import checkpoint as ckpt
 from vicjax import config as vcfg
-from vicjax import env as vic_env
 from vicjax.td3 import td3_act
-from vicjax.train import Programs
-from vicjax.trainer import MASS_BINS, make_trainer
+from vicjax.trainer import Hyper, Trainer, make_trainer, mass_bins
 
 BIN_NAMES = ("1_2kg", "2_3kg", "3_4kg")
 
 
-def load_policy(run_dir: Path, num_envs: int):
-    """(trainer with num_envs environments, the run's actor parameters, its Hyper)."""
+class Policy(NamedTuple):
+    trainer: Trainer  # the run's config with `num_envs` environments side by side
+    actor: Any  # the checkpoint's actor parameters
+    hyper: Hyper
+    iteration: int
+
+
+def load_policy(run_dir: Path, num_envs: int) -> Policy:
     cfg = vcfg.load(run_dir / "config.toml")
-    path = run_dir / "checkpoints" / "last.npz"
-    trainer = make_trainer(cfg)
-    progs = Programs(trainer)
-    hyper = trainer.hyper()
-    template = jax.eval_shape(progs.init, jax.random.PRNGKey(0), hyper)
-    ts, meta = ckpt.load(path, template)
+    saved = make_trainer(cfg)  # the checkpoint's shapes are the run's own (its num_envs)
+    hyper = saved.hyper()
+    template = jax.eval_shape(saved.init, jax.random.PRNGKey(0), hyper)
+    ts, meta = ckpt.load(run_dir / "checkpoints" / "last.npz", template)
     actor = jax.tree.map(jnp.asarray, ts.td3.actor)
     wide = make_trainer(vcfg.from_dict(vcfg.as_raw(cfg), [f"env.num_envs={num_envs}"]))
-    return wide, actor, hyper, int(meta["iteration"])
+    return Policy(wide, actor, hyper, int(meta["iteration"]))
 
 
 def _first_episode(env, state, actor, params):
     """Runs each environment's first episode with the greedy policy; returns (success, the TCP
     position where it ended (B, 3), the goal it had (B, 3))."""
-    lo, hi = jnp.asarray(vic_env.WORKSPACE_LOW), jnp.asarray(vic_env.WORKSPACE_HIGH)
     n = env.cfg.num_envs
     goal0 = state.goal
 
@@ -61,7 +63,7 @@ def _first_episode(env, state, actor, params):
         s, live, ok, end = carry
         nxt = env.step(s, td3_act(actor, s.obs), params)
         m = nxt.metrics
-        p = lo + (nxt.final_obs[:, :3] + 1.0) * (hi - lo) / 2.0
+        p = env.obs_position(nxt.final_obs)
         ended = live & m.done
         ok = ok | (ended & m.success)
         end = jnp.where(ended[:, None], p, end)
@@ -72,7 +74,7 @@ def _first_episode(env, state, actor, params):
     return ok, end, goal0
 
 
-def make_pick(approach, lift):
+def make_pick(approach: Trainer, lift: Trainer):
     """A jittable `pick(key, actor_a, actor_l, hyper_a, hyper_l)` -> per-environment arrays."""
     env_a, env_l = approach.env, lift.env
     r = env_l.robot
@@ -102,6 +104,7 @@ def make_pick(approach, lift):
 def summarise(out: dict) -> dict:
     o = jax.device_get(out)
     mass = o["mass"]
+    bins = jax.device_get(mass_bins(mass))
     res: dict = {"episodes": int(mass.shape[0])}
     for k in ("full", "approach", "grasp", "lift"):
         res[f"{k}_success_rate"] = float(o[k].mean())
@@ -109,8 +112,8 @@ def summarise(out: dict) -> dict:
         float(o["lift"][o["grasp"]].mean()) if o["grasp"].any() else float("nan")
     )
     by = {}
-    for name, (lo, hi) in zip(BIN_NAMES, MASS_BINS, strict=True):
-        sel = (mass >= lo) & ((mass < hi) | (hi == MASS_BINS[-1][1]))
+    for b, name in enumerate(BIN_NAMES):
+        sel = bins[..., b]
         by[name] = {
             "episodes": int(sel.sum()),
             "full": float(o["full"][sel].mean()) if sel.any() else float("nan"),
@@ -136,21 +139,23 @@ def main(argv=None) -> int:
         approach = load_policy(Path(args.approach), args.episodes)
         lift = load_policy(Path(args.lift), args.episodes)
         for run, want in ((approach, "approach"), (lift, "lift")):
-            if run[0].env.cfg.phase != want:
+            if run.trainer.env.cfg.phase != want:
                 raise vcfg.ConfigError(
-                    f"--{want}: the run's env.phase is {run[0].env.cfg.phase!r}, not {want!r}"
+                    f"--{want}: the run's env.phase is {run.trainer.env.cfg.phase!r}, not {want!r}"
                 )
     except (vcfg.ConfigError, ckpt.CheckpointError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    pick = jax.jit(make_pick(approach[0], lift[0]))
-    out = pick(jax.random.PRNGKey(args.seed), approach[1], lift[1], approach[2], lift[2])
+    pick = jax.jit(make_pick(approach.trainer, lift.trainer))
+    out = pick(
+        jax.random.PRNGKey(args.seed), approach.actor, lift.actor, approach.hyper, lift.hyper
+    )
     res = summarise(out)
     res.update(
         approach_run=str(args.approach),
         lift_run=str(args.lift),
-        approach_iteration=approach[3],
-        lift_iteration=lift[3],
+        approach_iteration=approach.iteration,
+        lift_iteration=lift.iteration,
     )
     path = Path(args.out) if args.out else Path(args.lift) / "pick.json"
     path.parent.mkdir(parents=True, exist_ok=True)

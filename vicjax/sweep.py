@@ -259,7 +259,7 @@ def prepare(members: list[Member]) -> Group:
     sharding = None
     if len(devices) > 1:
         sharding = parallel.leading(parallel.mesh(devices, "members"))
-        hyper, keys, eval_keys = parallel.place((hyper, keys, eval_keys), sharding)
+        hyper, keys, eval_keys = jax.device_put((hyper, keys, eval_keys), sharding)
     return Group(
         members=members,
         progs=SweepPrograms(make_trainer(members[0].config), sharding),

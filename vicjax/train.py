@@ -94,24 +94,25 @@ def add_stats(a: ChunkStats, b: ChunkStats) -> ChunkStats:
 
 
 class Programs:
-    """The jitted entry points of one trainer, compiled once each. With a mesh, the
-    environment batch is spread over its devices and everything else is replicated."""
+    """The jitted entry points of one trainer, compiled once each. When the trainer's batches
+    are sharded, the environment batch is spread over the same mesh and everything else is
+    replicated."""
 
-    def __init__(self, trainer: Trainer, mesh=None):
+    def __init__(self, trainer: Trainer):
         self.trainer = trainer
-        self.mesh = mesh
         self.init = jax.jit(trainer.init)
         self.chunk = jax.jit(trainer.chunk, donate_argnums=0)
         self.eval_start = jax.jit(trainer.eval_start)
 
     def place(self, ts: TrainState) -> TrainState:
         """ts laid out over the mesh (unchanged without one)."""
-        if self.mesh is None:
+        split = self.trainer.batch_sharding
+        if split is None:
             return ts
-        split, rep = parallel.leading(self.mesh), parallel.replicated(self.mesh)
-        ts = parallel.place(ts, rep)
-        return ts._replace(
-            env=parallel.place(ts.env, split), episodes=parallel.place(ts.episodes, split)
+        rep = parallel.replicated(split.mesh)
+        learner = jax.device_put(ts._replace(env=None, episodes=None), rep)
+        return learner._replace(
+            env=jax.device_put(ts.env, split), episodes=jax.device_put(ts.episodes, split)
         )
 
     def evaluate(self, ts: TrainState, hyper, key, episodes: int) -> dict:
@@ -227,9 +228,7 @@ def device_mesh(cfg: vcfg.Config):
 def make_programs(cfg: vcfg.Config) -> Programs:
     """The run's programs, spread over `train.devices` devices when that is more than one."""
     m = device_mesh(cfg)
-    if m is None:
-        return Programs(make_trainer(cfg))
-    return Programs(make_trainer(cfg, batch_sharding=parallel.leading(m)), mesh=m)
+    return Programs(make_trainer(cfg, batch_sharding=None if m is None else parallel.leading(m)))
 
 
 def run(cfg: vcfg.Config, out: Path, meta: dict | None, quiet: bool = False) -> dict:

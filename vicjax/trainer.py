@@ -35,6 +35,14 @@ from vicjax.td3 import (
 MASS_BINS = ((1.0, 2.0), (2.0, 3.0), (3.0, 4.0))  # [1,2), [2,3), [3,4] kg
 
 
+def mass_bins(mass):
+    """(..., 3) bool: which of MASS_BINS each mass falls in (the last bin is closed)."""
+    return jnp.stack(
+        [(mass >= lo) & ((mass < hi) | (hi == MASS_BINS[-1][1])) for lo, hi in MASS_BINS],
+        axis=-1,
+    )
+
+
 class Hyper(NamedTuple):
     """Traced hyperparameters: everything a sweep may vmap over."""
 
@@ -175,10 +183,7 @@ class Trainer:
         m = env_state.metrics
         count = m.done & (learn | (ts.episodes == 0))
         w = count.astype(jnp.float32)
-        bins = jnp.stack(
-            [(m.mass >= lo) & ((m.mass < hi) | (hi == MASS_BINS[-1][1])) for lo, hi in MASS_BINS],
-            axis=-1,
-        ).astype(jnp.float32)
+        bins = mass_bins(m.mass).astype(jnp.float32)
         succ = w * m.success
         stats = ChunkStats(
             episodes=stats.episodes + w.sum(),
