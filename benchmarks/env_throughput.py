@@ -6,8 +6,10 @@ physics steps per second, for several batch sizes, in one run on one device.
 
 Raw: the same scene (with the interface's actuators), a batch of grasped-cube states, fixed
 controls, `jax.vmap(mjx.step)` scanned for as many physics steps as the env does per call.
-Env: `LiftEnv.step` (law, IK or per-substep torque law, substeps, reward, auto-reset) with
-random actions, for a chunk of control steps. Compile time is reported apart from run time
+Env: `UR5Env.step` (law, IK or per-substep torque law, substeps, reward, auto-reset) with
+random actions, for a chunk of control steps. Its `EnvParams` are an argument of the program,
+traced as in training (the controller is a traced index into `vicjax.dynamics.CONTROLLERS`).
+Every program is compiled ahead of time, so compile time is reported apart from run time
 (compile times are of programs compiled side by side in threads, so each is an upper bound).
 Prints a table and writes JSON.
 """
@@ -47,13 +49,13 @@ class Case:
             phase="lift", interface=interface, obs="rich", num_envs=n, control_dt=control_dt
         )
         self.cfg = cfg
-        env = vic_env.LiftEnv.create(cfg)
+        env = vic_env.UR5Env.create(cfg)
         law = dyn.LawParams(k_low=0.0, k_high=1500.0, xi=0.2)
-        params = vic_env.default_params(cfg, law=law)
+        self.params = vic_env.EnvParams(law=law, controller=dyn.CONTROLLERS.index("vic"))
         m = env.robot.model
         steps = CONTROL_STEPS * cfg.substeps
 
-        def reset(key):
+        def reset(key, params):
             return env.reset(key, params)
 
         def raw(d):
@@ -62,7 +64,7 @@ class Case:
 
             return jax.lax.scan(body, d, None, length=steps)[0]
 
-        def run_env(s, key):
+        def run_env(s, key, params):
             def body(carry, k):
                 a = jax.random.uniform(k, (n, 3), minval=-1.0, maxval=1.0)
                 return env.step(carry, a, params), None
@@ -70,9 +72,9 @@ class Case:
             return jax.lax.scan(body, s, jax.random.split(key, CONTROL_STEPS))[0]
 
         self.fns = {"reset": reset, "raw": raw, "env": run_env}
-        key = jax.random.PRNGKey(0)
-        shape = jax.eval_shape(reset, key)
-        self.args = {"reset": (key,), "raw": (shape.data,), "env": (shape, key)}
+        key, p = jax.random.PRNGKey(0), self.params
+        shape = jax.eval_shape(reset, key, p)
+        self.args = {"reset": (key, p), "raw": (shape.data,), "env": (shape, key, p)}
         self.compiled: dict = {}
         self.compile_s: dict = {}
 
@@ -82,9 +84,10 @@ class Case:
         self.compile_s[name] = time.perf_counter() - t0
 
     def measure(self) -> dict:
-        state = jax.block_until_ready(self.compiled["reset"](jax.random.PRNGKey(0)))
+        p = self.params
+        state = jax.block_until_ready(self.compiled["reset"](jax.random.PRNGKey(0), p))
         t_raw = _best(self.compiled["raw"], state.data)
-        t_env = _best(self.compiled["env"], state, jax.random.PRNGKey(1))
+        t_env = _best(self.compiled["env"], state, jax.random.PRNGKey(1), p)
         physics_steps = CONTROL_STEPS * self.cfg.substeps * self.n
         return {
             "interface": self.interface,

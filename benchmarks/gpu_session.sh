@@ -4,6 +4,7 @@
 #   bash benchmarks/gpu_session.sh bench-train   # env throughput, lift + approach, full pick
 #   bash benchmarks/gpu_session.sh study         # the thesis study (one sweep command)
 #   bash benchmarks/gpu_session.sh perf          # sweep scaling, train throughput, time to 95%
+#   bash benchmarks/gpu_session.sh cache         # time to 95% twice: what the compile cache saves
 set -u
 out=${OUT:-results/gpu}
 mkdir -p "$out"
@@ -43,10 +44,20 @@ study)
 perf)
     timeout 150 python3 benchmarks/sweep_scaling.py --out "$out/sweep_scaling.json" 2>&1 \
         | quiet | tee "$out/sweep_scaling.log"
-    timeout 150 python3 benchmarks/train_throughput.py --out "$out/train_throughput.json" \
-        2>&1 | quiet | tee "$out/train_throughput.log"
+    timeout 150 python3 benchmarks/train_throughput.py --envs 4096 16384 \
+        --out "$out/train_throughput.json" 2>&1 | quiet | tee "$out/train_throughput.log"
     timeout 240 python3 benchmarks/time_to_success.py --out "$out/time_to_success.json" 2>&1 \
         | quiet | tee "$out/time_to_success.log"
+    ;;
+cache)
+    # the same programs twice in two processes, with one persistent compilation cache: the
+    # second run's compile_s is what the cache leaves of the first's
+    rm -rf /tmp/jax_cache
+    for run in cold warm; do
+        timeout 270 python3 benchmarks/time_to_success.py --seeds 0 --cache /tmp/jax_cache \
+            --out "$out/time_to_success_$run.json" 2>&1 | quiet \
+            | tee "$out/time_to_success_$run.log"
+    done
     ;;
 esac
 ls "$out"

@@ -3,14 +3,19 @@ the config's mass range, for several seeds, including and excluding compilation.
 
     python benchmarks/time_to_success.py [--config experiments/lift_vic.toml] [--seeds 0 1 2]
         [--target 0.95] [--max-iterations 400] [--chunk 10] [--set section.key=value ...]
-        [--out results/bench/time_to_success.json]
+        [--cache DIR] [--out results/bench/time_to_success.json]
 
-One training program (`vicjax.train`'s) serves every seed: seeds differ only in their keys, so
-it compiles once, on the first seed's first chunk. After every chunk the greedy policy is
-evaluated on `num_envs` fresh episodes (one per environment) with the same compiled chunk,
-learning off; evaluation time is kept off the training clock and reported apart. Compile time
-is the first chunk's wall-clock minus the median of the later chunks'. Prints a table and
-writes JSON.
+One set of training programs (`vicjax.runner.programs`, the ones `vicjax.train` runs) serves
+every seed: seeds differ only in their keys, so it is compiled once, ahead of time
+(`Programs.compile`: init, chunk and evaluate), and the compile time is measured apart. Each
+seed then runs `runner.chunks`; after every chunk the greedy policy is evaluated with
+`runner.evaluate` on `num_envs` fresh episodes (one per environment). Evaluation time is kept
+off the training clock and reported apart. Per seed, the time excluding compile is its init
+plus its chunks up to the first evaluation at or above the target; including compile adds the
+compile time, as a fresh process would pay it for that seed alone. `--cache DIR` turns on
+JAX's persistent compilation cache in DIR (every program cached, however fast it compiled):
+run twice with the same DIR and the second run's compile_s shows what the cache saves.
+Prints a table and writes JSON.
 """
 
 from __future__ import annotations
@@ -18,42 +23,50 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
+from pathlib import Path
 
 import jax
 from _report import write_json
 
 from vicjax import config as vcfg
-from vicjax.train import Programs
-from vicjax.trainer import make_trainer
+from vicjax import runner
 
 
-def run_seed(progs: Programs, hyper, seed: int, target: float, max_chunks: int) -> dict:
-    tr = progs.trainer
-    k_init, k_eval = jax.random.split(jax.random.PRNGKey(seed))
+def enable_cache(path: str) -> int:
+    """Turns on the persistent compilation cache in `path`; returns its entries so far."""
+    d = Path(path)
+    d.mkdir(parents=True, exist_ok=True)
+    jax.config.update("jax_compilation_cache_dir", str(d))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0)
+    return sum(1 for _ in d.iterdir())
+
+
+def run_seed(progs, cfg: vcfg.Config, hyper, seed: int, target: float, max_chunks: int) -> dict:
+    spec = progs.spec
+    k_init, k_eval = runner.run_keys(seed)
     t0 = time.perf_counter()
     ts = jax.block_until_ready(progs.init(k_init, hyper))
     init_s = time.perf_counter() - t0
     chunk_s, evals, eval_s = [], [], 0.0
     reached = None
-    for c in range(max_chunks):
+    for c in runner.chunks(progs, ts, hyper, 0, max_chunks):
+        chunk_s.append(c.seconds)
         t1 = time.perf_counter()
-        ts, _ = progs.chunk(ts, hyper, True)
-        jax.block_until_ready(ts)
-        chunk_s.append(time.perf_counter() - t1)
-        t2 = time.perf_counter()
-        ev = progs.evaluate(ts, hyper, jax.random.fold_in(k_eval, c), tr.num_envs)
-        eval_s += time.perf_counter() - t2
+        key = jax.random.fold_in(k_eval, c.index)
+        sums = runner.evaluate(progs, c.state.td3.actor, hyper, key, spec.num_envs)
+        ev = runner.eval_report(sums, cfg.env.mass_range)
+        eval_s += time.perf_counter() - t1
         evals.append(
             {
-                "chunk": c,
-                "env_steps": int(ts.iteration) * tr.num_envs,
+                "chunk": c.index,
+                "env_steps": int(c.state.iteration) * spec.num_envs,
                 "train_s": sum(chunk_s),
                 "success_rate": ev["success_rate"],
                 "success_by_mass": ev["success_by_mass"],
             }
         )
         if ev["success_rate"] >= target:
-            reached = c
+            reached = c.index
             break
     return {
         "seed": seed,
@@ -73,33 +86,34 @@ def main(argv=None):
     ap.add_argument("--max-iterations", type=int, default=400)
     ap.add_argument("--chunk", type=int, default=10)
     ap.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
+    ap.add_argument("--cache", default=None, metavar="DIR", help="persistent compilation cache")
     ap.add_argument("--out", default="results/bench/time_to_success.json")
     args = ap.parse_args(argv)
+    cache_before = enable_cache(args.cache) if args.cache else None
     cfg = vcfg.load(args.config, [f"train.chunk={args.chunk}", *args.set])
-    trainer = make_trainer(cfg)
-    progs = Programs(trainer)
-    hyper = trainer.hyper()
-    max_chunks = -(-args.max_iterations // args.chunk)
-    runs = [run_seed(progs, hyper, s, args.target, max_chunks) for s in args.seeds]
-    later = [t for r in runs for t in r["chunk_s"][1:]] or runs[0]["chunk_s"]
+    spec, hyper = cfg.spec(), cfg.hyper()
+    k_init, _ = runner.run_keys(args.seeds[0])  # any seed: the keys' shapes are all it reads
+    progs = runner.programs(spec).compile(k_init, hyper)
+    compile_s = progs.compile_s
+    cached = f", cache {args.cache} held {cache_before} entries" if args.cache else ""
+    print(f"compiled init, chunk and evaluate in {compile_s:.1f} s{cached}", flush=True)
+    max_chunks = runner.n_chunks(spec, args.max_iterations)
+    runs = [run_seed(progs, cfg, hyper, s, args.target, max_chunks) for s in args.seeds]
+    later = [t for r in runs for t in r["chunk_s"][1:]] or [t for r in runs for t in r["chunk_s"]]
     steady = statistics.median(later)
-    compile_s = max(0.0, runs[0]["chunk_s"][0] - steady)
-    print(f"compile ~{compile_s:.1f} s (first chunk minus the median chunk, {steady:.2f} s)")
     print(
         f"{'seed':>5} {'reached':>8} {'env steps':>10} {'s excl. compile':>16} "
-        f"{'s incl. compile':>16} {'success':>8}"
+        f"{'s incl. compile':>16} {'eval s':>7} {'success':>8}"
     )
-    for i, r in enumerate(runs):
-        train = sum(r["chunk_s"]) - (compile_s if i == 0 else 0.0)
-        r["to_target_s_excluding_compile"] = train if r["reached_chunk"] is not None else None
-        r["to_target_s_including_compile"] = (
-            train + compile_s + r["init_s"] if r["reached_chunk"] is not None else None
-        )
+    for r in runs:
+        excl = r["init_s"] + sum(r["chunk_s"])
+        ok = r["reached_chunk"] is not None
+        r["to_target_s_excluding_compile"] = excl if ok else None
+        r["to_target_s_including_compile"] = excl + compile_s if ok else None
         last = r["evals"][-1]
         print(
-            f"{r['seed']:>5} {str(r['reached_chunk'] is not None):>8} {last['env_steps']:>10,} "
-            f"{train:>16.1f} {train + compile_s + r['init_s']:>16.1f} "
-            f"{last['success_rate']:>8.3f}"
+            f"{r['seed']:>5} {str(ok):>8} {last['env_steps']:>10,} {excl:>16.1f} "
+            f"{excl + compile_s:>16.1f} {r['eval_s']:>7.1f} {last['success_rate']:>8.3f}"
         )
     write_json(
         args.out,
@@ -107,6 +121,8 @@ def main(argv=None):
         overrides=args.set,
         target=args.target,
         compile_s=compile_s,
+        cache_dir=args.cache,
+        cache_entries_before=cache_before,
         steady_chunk_s=steady,
         runs=runs,
     )

@@ -1,15 +1,89 @@
-"""Shared fixtures: scenes are loaded once per session (the MJX compile is the cost, not this)."""
+"""Shared fixtures and the test session's compilation bookkeeping.
+
+- One persistent XLA compilation cache for the session and the subprocesses some tests start
+  (a program compiled once is loaded, not compiled again). It lives outside the clone, in the
+  user's cache folder, so repeated local runs are warm; CI points VICJAX_JAX_CACHE at an
+  empty folder, so its figure is the cold one.
+- A per-test report of XLA compilation time (cache hits included, at their load time), so a
+  test that adds a new program shows up in review: `pytest` prints the tests that compiled
+  the most at the end (with pytest-xdist too).
+- The smoke training run, made once per test process and shared by the train, evaluate,
+  pick and sweep tests (in process: they share its compiled programs).
+"""
 
 import os
-import tempfile
+import time
+from pathlib import Path
 
-# One persistent XLA cache for the whole session, inherited by the subprocesses some tests
-# start: a program compiled once (an env step, a training chunk) is not compiled again.
-os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", tempfile.mkdtemp(prefix="vicjax-xla-"))
-os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "1")
+_cache = os.environ.get("VICJAX_JAX_CACHE") or str(
+    Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "vicjax" / "jax"
+)
+os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", _cache)
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES", "0")
 
+import jax  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+SMOKE = ROOT / "experiments" / "smoke.toml"
+
+_COMPILE = {"s": 0.0, "n": 0, "hits": 0}
+
+
+def _on_duration(event, duration, **_):
+    if event == "/jax/core/compile/backend_compile_duration":
+        _COMPILE["s"] += duration
+        _COMPILE["n"] += 1
+
+
+def _on_event(event, **_):
+    if event == "/jax/compilation_cache/cache_hits":
+        _COMPILE["hits"] += 1
+
+
+jax.monitoring.register_event_duration_secs_listener(_on_duration)
+jax.monitoring.register_event_listener(_on_event)
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_setup(item):
+    item._vicjax_compile = dict(_COMPILE)
+    yield
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    if call.when == "teardown" and hasattr(item, "_vicjax_compile"):
+        b = item._vicjax_compile
+        delta = (_COMPILE["s"] - b["s"], _COMPILE["n"] - b["n"], _COMPILE["hits"] - b["hits"])
+        outcome.get_result().user_properties.append(("compile", delta))
+
+
+_REPORT: dict = {}
+
+
+def pytest_runtest_logreport(report):
+    if report.when == "teardown":
+        for name, value in report.user_properties:
+            if name == "compile":
+                _REPORT[report.nodeid] = value
+
+
+def pytest_terminal_summary(terminalreporter):
+    if not _REPORT:
+        return
+    rows = sorted(_REPORT.items(), key=lambda kv: -kv[1][0])
+    total = sum(v[0] for v in _REPORT.values())
+    tr = terminalreporter
+    tr.section("XLA compilation per test (s, programs compiled or loaded, cache hits)")
+    for nodeid, (s, n, hits) in rows[:20]:
+        if s >= 1.0:
+            tr.write_line(f"{s:8.1f} s {n:5d} {hits:5d}  {nodeid}")
+    tr.write_line(f"{total:8.1f} s in all ({time.strftime('%H:%M:%S')})")
+
 
 # The SPEC section 1 table, written out again here as an independent reference.
 SPEC_A = np.array([0.0, -0.425, -0.39225, 0.0, 0.0, 0.0])
@@ -62,3 +136,20 @@ def random_q(rng, n):
 @pytest.fixture
 def rng():
     return np.random.default_rng(0)
+
+
+@pytest.fixture(scope="session")
+def smoke_run(tmp_path_factory):
+    """`python -m vicjax.train --config experiments/smoke.toml`, run in this process once:
+    (run folder, what it printed)."""
+    import contextlib
+    import io
+
+    from vicjax import train
+
+    out = tmp_path_factory.mktemp("smoke") / "run"
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        code = train.main(["--config", str(SMOKE), "--out", str(out)])
+    assert code == 0, buf.getvalue()
+    return out, buf.getvalue()

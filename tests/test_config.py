@@ -1,16 +1,26 @@
-"""Config loading: types, ranges, unknown keys, overrides, and the resolved TOML round trip."""
+"""Config loading and the one contract between config and the jitted core: types, ranges,
+unknown keys, overrides, the resolved TOML round trip, and the roles (static / traced / host)
+that decide which settings make a new program."""
 
 import glob
+import math
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 
 from vicjax import config as vcfg
+from vicjax import sweep
 
 ROOT = Path(__file__).resolve().parents[1]
+SMOKE = ROOT / "experiments" / "smoke.toml"
+SMOKE_SWEEP = ROOT / "experiments" / "smoke_sweep.toml"
 
 
 def test_every_shipped_config_loads_and_round_trips(tmp_path):
+    """Catches a shipped experiment that no longer validates, and a resolved config.toml that
+    does not read back as the same config (a field written in the wrong type or lost)."""
     files = sorted(glob.glob(str(ROOT / "experiments" / "**" / "*.toml"), recursive=True))
     assert len(files) >= 15
     for f in files:
@@ -21,6 +31,8 @@ def test_every_shipped_config_loads_and_round_trips(tmp_path):
 
 
 def test_thesis_configs_carry_the_thesis_hyperparameters():
+    """Catches a thesis config drifting from SPEC section 4's hyperparameters or the thesis's
+    control periods and success radii (written out: no per-phase defaults fill them in)."""
     cfg = vcfg.load(ROOT / "experiments" / "thesis" / "lift_vic_1_4kg.toml")
     t = cfg.td3
     assert (t.lr, t.gamma, t.tau, t.policy_delay, t.batch_size) == (3e-5, 0.9, 0.01, 3, 300)
@@ -32,20 +44,22 @@ def test_thesis_configs_carry_the_thesis_hyperparameters():
     )
     assert t.buffer_size == 500_000 and cfg.train.iterations == 450 * 50
     assert cfg.env.k_range == (-1200.0, 1200.0) and cfg.env.xi == 10.0
-    assert cfg.env_config().period == 0.2
+    assert cfg.spec().env.control_dt == 0.2 and cfg.hyper().env.success_dist == 0.035
     approach = vcfg.load(ROOT / "experiments" / "thesis" / "approach_pd_1_2kg.toml")
-    assert approach.env.k_range == (-600.0, 600.0) and approach.env_config().period == 0.5
-    assert approach.env_params().success_dist == 0.025
+    assert approach.env.k_range == (-600.0, 600.0) and approach.spec().env.control_dt == 0.5
+    assert approach.hyper().env.success_dist == 0.025 and approach.hyper().env.axis_tol == 0.005
 
 
 def test_overrides_in_toml_syntax():
+    """Catches --set values not reaching the traced hyperparameters (controller by index)."""
     cfg = vcfg.load(
-        ROOT / "experiments" / "smoke.toml",
-        ["env.mass_range=[1.0, 2.0]", 'env.controller="pd"', "td3.lr=1e-4", "train.seed=7"],
+        SMOKE, ["env.mass_range=[1.0, 2.0]", 'env.controller="pd"', "td3.lr=1e-4", "train.seed=7"]
     )
     assert cfg.env.mass_range == (1.0, 2.0) and cfg.env.controller == "pd"
     assert cfg.td3.lr == 1e-4 and cfg.train.seed == 7
-    assert cfg.env_params().mass_high == 2.0 and cfg.td3_hparams().actor_lr == 1e-4
+    h = cfg.hyper()
+    assert h.env.mass_high == 2.0 and h.td3.actor_lr == 1e-4 and h.td3.critic_lr == 1e-4
+    assert h.env.controller == 2  # dynamics.CONTROLLERS.index("pd")
 
 
 @pytest.mark.parametrize(
@@ -61,15 +75,23 @@ def test_overrides_in_toml_syntax():
         ("td3.batch_size=5000", r"td3\.batch_size \(5000\) must not exceed td3\.buffer_size"),
         ("td3.gamma=1.0", r"td3\.gamma must lie in \[0, 1\)"),
         ('env.interface="velocity"', r"env\.interface must be one of"),
+        ('env.controller="pid"', r"env\.controller must be one of"),
         ("env.control_dt=0.0205", r"env\.control_dt .* whole number of physics steps"),
+        ("env.control_dt=0.0", r"env\.control_dt must lie in \(0, 2\]"),
         ("env.num_envs=0", r"env\.num_envs must lie in"),
+        ("td3.actor_hidden=[32, 0]", r"td3\.actor_hidden must lie in \[1, 65536\]"),
+        ("env.k_range=[10.0, -10.0]", r"env\.k_range must be \[low, high\]"),
+        ("env.xi=inf", r"env\.xi must be finite"),
+        ("td3.max_grad_norm=0.0", r"td3\.max_grad_norm must lie in \(0, inf\]"),
         ("td3.lr=fast", r"not a TOML value"),
         ("lr=1", r"section\.key"),
     ],
 )
 def test_bad_values_name_the_field(override, match):
+    """Catches a rule that is not checked before compiling, or an error that does not name
+    the field and what is allowed."""
     with pytest.raises(vcfg.ConfigError, match=match):
-        vcfg.load(ROOT / "experiments" / "smoke.toml", [override])
+        vcfg.load(SMOKE, [override])
 
 
 def test_missing_file_and_bad_toml(tmp_path):
@@ -81,13 +103,93 @@ def test_missing_file_and_bad_toml(tmp_path):
         vcfg.load(bad)
 
 
-def test_static_and_traced_split():
-    cfg = vcfg.load(ROOT / "experiments" / "smoke.toml")
-    env_cfg = cfg.env_config()
-    hash(env_cfg)  # static: hashable, a jit static argument
-    hash(cfg.td3_config())
-    params = cfg.env_params()
-    assert params.law.k_high == 1200.0 and params.mass_low == 1.0
-    # derived values are computed, not written back into the user's sections
-    assert cfg.env.control_dt == 0.02 and env_cfg.substeps == 10
-    assert cfg.env.success_dist == 0.0 and params.success_dist == 0.035
+def test_every_field_declares_one_role_and_its_allowed_values():
+    """Catches a field added without a role (it would be misfiled by sweeps) or without a
+    range or choices (it would reach the program unchecked)."""
+    for key, f in vcfg.fields().items():
+        m = f.metadata
+        assert m["role"] in vcfg.ROLES, key
+        # check_mass_range rules the mass range; booleans need no range
+        ruled_elsewhere = key in ("env.mass_range", "td3.reward_norm", "env.end_on_success")
+        assert m["choices"] is not None or m["lo"] is not None or ruled_elsewhere, key
+    assert set(vcfg.keys("static")) | set(vcfg.keys("traced")) | set(vcfg.keys("host")) == set(
+        vcfg.fields()
+    )
+
+
+def _other_value(key, v):
+    """A different valid value for field `key` (for the role tests)."""
+    choices = vcfg.choices(key)
+    if choices is not None:
+        return next(c for c in choices if c != v)
+    if isinstance(v, bool):
+        return not v
+    if isinstance(v, tuple):
+        return tuple(x + (1 if isinstance(x, int) else 0.5) for x in v)
+    if isinstance(v, int):
+        return v * 2 if v > 0 else 1
+    if math.isinf(v):
+        return 10.0
+    return {"env.control_dt": 0.04, "env.physics_dt": 0.001}.get(key, v * 0.5 if v else 0.1)
+
+
+@pytest.mark.parametrize("key", vcfg.keys("static") + vcfg.keys("traced") + vcfg.keys("host"))
+def test_role_decides_spec_hyper_and_program(key):
+    """For every field: a static one changes the spec (two values, two programs), a traced
+    one changes Hyper only (one program, vmapped), a host one changes neither. Catches a
+    static setting that the spec leaves out (the sweep bug: `td3.batch_size` swept but every
+    member trained with the first member's value), a traced one that the program never
+    receives, and a field whose role is declared but not honoured."""
+    base = vcfg.load(SMOKE, ["td3.buffer_size=4096", "td3.max_grad_norm=1.0"])
+    other = _other_value(key, vcfg.get(base, key))
+    changed = vcfg.with_values(base, {key: other})
+    role = vcfg.fields()[key].metadata["role"]
+    same_spec = changed.spec() == base.spec()
+    same_hyper = changed.hyper() == base.hyper()
+    same_program = sweep.program_key(changed) == sweep.program_key(base)
+    if role == "static":
+        assert not same_spec and not same_program
+    elif role == "traced":
+        assert same_spec and not same_hyper and same_program
+    else:
+        assert same_spec and same_hyper
+        assert same_program == (key == "train.seed")
+
+
+def test_sweep_over_batch_size_makes_two_programs_each_with_its_value():
+    """The issue's reproducer: a grid over td3.batch_size is two programs, and each member's
+    program is built with its own batch size."""
+    cfg = vcfg.load(SMOKE_SWEEP, ['sweep.grid={"td3.batch_size"=[16,32]}', "sweep.seeds=[0]"])
+    groups = sweep.group(sweep.expand(cfg))
+    assert len(groups) == 2
+    got = sorted(sweep.prepare(g).progs.spec.batch_size for g in groups)
+    assert got == [16, 32]
+
+
+def test_sweep_groups_by_eval_episodes_and_uses_each_groups_value():
+    """Catches train.eval_episodes being part of the key but ignored by the sweep's
+    evaluation (it evaluated one round of num_envs episodes whatever was asked)."""
+    cfg = vcfg.load(SMOKE_SWEEP, ['sweep.grid={"train.eval_episodes"=[8,24]}', "sweep.seeds=[0]"])
+    groups = [sweep.prepare(g) for g in sweep.group(sweep.expand(cfg))]
+    assert sorted(g.config.train.eval_episodes for g in groups) == [8, 24]
+
+
+def test_derived_values_are_not_written_back():
+    """Catches the spec or hyper writing derived values into the user's sections."""
+    cfg = vcfg.load(SMOKE)
+    spec = cfg.spec()
+    hash(spec)  # a jit static argument / dictionary key
+    assert cfg.env.control_dt == 0.02 and spec.env.substeps == 10
+    assert spec.td3.obs_dim == 13 and spec.td3.max_grad_norm is None
+    assert math.isinf(cfg.td3.max_grad_norm)
+    assert vcfg.load(SMOKE) == cfg
+
+
+def test_trainer_never_imports_the_config_module():
+    """The contract runs one way: the config builds a TrainSpec for the trainer. Catches the
+    trainer reading raw config fields again."""
+    code = (
+        "import sys, vicjax.trainer, vicjax.env, vicjax.td3\n"
+        "assert 'vicjax.config' not in sys.modules, 'trainer imports config'\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)

@@ -3,6 +3,7 @@
 import functools
 import subprocess
 import sys
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -12,19 +13,21 @@ import pytest
 from vicjax import dynamics as dyn
 from vicjax import env as E
 
+ROOT = Path(__file__).resolve().parents[1]
 N = 4
 
 
 @functools.cache
 def _env(phase="lift", interface="admittance", obs="rich", control_dt=0.04):
     cfg = E.EnvConfig(phase=phase, interface=interface, obs=obs, num_envs=N, control_dt=control_dt)
-    env = E.LiftEnv.create(cfg)
+    env = E.UR5Env.create(cfg)
     return env, jax.jit(env.reset), jax.jit(env.step)
 
 
 def _params(env, **kw):
     law = dyn.LawParams(k_low=0.0, k_high=1200.0, xi=0.05)
-    return E.default_params(env.cfg, law=law, **kw)
+    thesis = {"approach": dict(success_dist=0.025, axis_tol=0.005), "lift": {}}[env.cfg.phase]
+    return E.EnvParams(law=law, **{**thesis, **kw})
 
 
 def test_shapes_dtypes_and_key_determinism():
@@ -98,6 +101,35 @@ def test_success_terminates_and_step_50_truncates():
     np.testing.assert_array_equal(mid.final_obs, mid.obs)
 
 
+def test_held_success_needs_the_last_steps_within_the_radius():
+    """With end_on_success off the episode runs on: the thesis's bonus is paid once, at the
+    first arrival; "held" comes only after hold_steps steps within the radius and is lost
+    when the TCP leaves it. Catches the bonus paid every step, held equal to the thesis's
+    success, and episode accumulators leaking into the next episode after a reset."""
+    env, reset, step = _env()
+    p = _params(env, end_on_success=False, hold_steps=3, success_dist=0.05)
+    s = reset(jax.random.PRNGKey(2), p)
+    tcp = jax.vmap(lambda q: E.kinematics.tcp_pose(q)[0])(s.data.qpos[:, env.robot.arm_qpos])
+    s = s._replace(goal=tcp)
+    rewards, held = [], []
+    for _ in range(4):
+        s = step(s, jnp.ones((N, 3)), p)
+        assert np.all(s.metrics.success) and not np.any(s.terminated)
+        rewards.append(np.asarray(s.reward))
+        held.append(np.asarray(s.metrics.held))
+    assert np.all(rewards[0] > 1900) and np.all(np.stack(rewards[1:]) < 0)
+    assert not np.any(held[0] | held[1]) and np.all(held[2]) and np.all(held[3])
+    np.testing.assert_array_equal(s.metrics.settle_steps, 0)
+    # the goal jumps 0.3 m away: no longer held; the thesis's success stays (it passed)
+    away = step(s._replace(goal=s.goal.at[:, 2].add(0.3)), jnp.ones((N, 3)), p)
+    assert np.all(away.metrics.success) and not np.any(away.metrics.held)
+    np.testing.assert_array_equal(away.metrics.settle_steps, 5)
+    # a time limit ends it; the next episode starts with nothing reached
+    late = step(s._replace(t=jnp.full((N,), 49, jnp.int32)), jnp.ones((N, 3)), p)
+    assert np.all(late.truncated) and np.all(late.metrics.held)
+    assert not np.any(late.reached) and np.all(late.streak == 0)
+
+
 def test_opening_the_gripper_during_a_lift_drops_the_cube():
     env, reset, step = _env()
     p = _params(env)
@@ -132,7 +164,7 @@ def test_non_finite_state_diverges_resets_and_stays_finite():
 def test_heavier_cube_ends_lower_in_the_torque_interface():
     env, reset, step = _env(interface="torque", control_dt=0.1)
     law = dyn.LawParams(k_low=0.0, k_high=800.0, xi=0.1)
-    p = E.default_params(env.cfg, law=law)
+    p = E.EnvParams(law=law)
     key = jax.random.PRNGKey(5)
     ends = {}
     for m in (1.0, 4.0):
@@ -161,29 +193,37 @@ def test_approach_phase_goal_is_the_cube():
     "kwargs, field",
     [
         (dict(phase="place"), "env.phase"),
-        (dict(controller="pid"), "env.controller"),
         (dict(interface="velocity"), "env.interface"),
         (dict(obs="pixels"), "env.obs"),
         (dict(goal="anywhere"), "env.goal"),
         (dict(control_dt=0.2005), "env.control_dt"),
-        (dict(physics_dt=0.0), "env.physics_dt"),
-        (dict(num_envs=0), "env.num_envs"),
     ],
 )
 def test_bad_config_names_the_field(kwargs, field):
+    """Catches an environment built from names it does not know (create checks them) or a
+    control period that is not whole physics steps."""
     with pytest.raises(ValueError, match=field.replace(".", r"\.")):
-        E.EnvConfig(**kwargs)
+        E.UR5Env.create(E.EnvConfig(**kwargs))
 
 
 @pytest.mark.parametrize("lo, hi", [(2.0, 1.0), (0.0, 1.0), (1.0, 6.0), (-1.0, 2.0)])
 def test_bad_mass_range_names_the_field(lo, hi):
     with pytest.raises(ValueError, match=r"env\.mass_range"):
-        E.check_params(E.EnvParams(mass_low=lo, mass_high=hi))
+        E.check_mass_range(lo, hi)
+
+
+def test_task_and_interface_are_chosen_at_creation():
+    """The strategies are picked once: catches a phase or interface name read in step."""
+    env, _, _ = _env()
+    assert isinstance(env.task, E.LiftTask) and isinstance(env.interface, E.AdmittanceInterface)
+    torque, _, _ = _env(interface="torque", control_dt=0.1)
+    assert isinstance(torque.interface, E.TorqueInterface)
+    approach, _, _ = _env(phase="approach", control_dt=0.1)
+    assert isinstance(approach.task, E.ApproachTask)
 
 
 def test_thesis_observation_is_position_and_goal():
-    cfg = E.EnvConfig(obs="thesis", num_envs=N)
-    assert cfg.obs_dim == 6
+    assert E.EnvConfig(obs="thesis", num_envs=N).obs_dim == 6
     env, reset, _ = _env()
     s = reset(jax.random.PRNGKey(0), _params(env))
     # the rich observation starts with the thesis's: [p, x_d] scaled over the workspace
@@ -195,16 +235,17 @@ def test_thesis_observation_is_position_and_goal():
 
 
 def test_core_never_imports_flax_optax_brax():
+    """Tracing a whole environment step and training chunk (every code path MJX takes, lazy
+    imports included) imports none of flax, optax or brax."""
     code = (
         "import sys, jax, jax.numpy as jnp\n"
-        "from vicjax import env as E\n"
-        f"cfg = E.EnvConfig(num_envs={N}, control_dt=0.04, obs='rich')\n"
-        "env = E.LiftEnv.create(cfg)\n"
-        "p = E.default_params(cfg, law=E.dyn.LawParams(k_low=0.0, k_high=1200.0, xi=0.05))\n"
-        "s = jax.jit(env.reset)(jax.random.PRNGKey(0), p)\n"
-        f"s = jax.jit(env.step)(s, jnp.zeros(({N}, 3)), p)\n"
-        "jax.block_until_ready(s)\n"
+        "from vicjax import config, env as E, runner\n"
+        "cfg = config.load('experiments/smoke.toml')\n"
+        "progs = runner.programs(cfg.spec())\n"
+        "ts = jax.eval_shape(progs.init, jax.random.PRNGKey(0), cfg.hyper())\n"
+        "jax.eval_shape(progs.chunk, ts, cfg.hyper())\n"
+        "jax.eval_shape(progs.evaluate, ts.td3.actor, jax.random.PRNGKey(0), cfg.hyper())\n"
         "bad = [m for m in ('flax', 'optax', 'brax') if m in sys.modules]\n"
         "assert not bad, bad\n"
     )
-    subprocess.run([sys.executable, "-c", code], check=True)
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)

@@ -17,8 +17,7 @@ GOAL = (0.45, 0.0, 0.2)
 def test_4kg_cube_held_for_two_seconds(interface, control_dt):
     env, reset, step = _env(interface=interface, control_dt=control_dt)
     # success never ends the episode here (radius 0); "dropped" fires at 5 mm of slip
-    p = E.default_params(
-        env.cfg,
+    p = E.EnvParams(
         law=dyn.LawParams(k_low=0.0, k_high=1200.0, xi=0.05),
         mass_low=4.0,
         mass_high=4.0,

@@ -7,22 +7,38 @@ import subprocess
 import sys
 from pathlib import Path
 
+import jax
 import pytest
 
+from vicjax import checkpoint as ckpt
 from vicjax import config as vcfg
-from vicjax import parallel
-from vicjax.train import device_mesh
+from vicjax import parallel, runner
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "experiments" / "smoke.toml"
 SMOKE_SWEEP = ROOT / "experiments" / "smoke_sweep.toml"
 
 
-def test_sharded_sweep_and_training_equal_unsharded():
+@pytest.mark.xdist_group("smoke")
+def test_sharded_sweep_and_training_equal_unsharded(tmp_path):
+    """A sweep's members and a run's environments spread over four devices equal the run on
+    one device: catches shardings that change the arithmetic (gradients not averaged over
+    the devices' shares, a member axis split wrongly, padding members leaking in)."""
+    # the one-device reference, with the programs this suite compiled anyway (smoke's spec)
+    cfg = vcfg.load(SMOKE_SWEEP)
+    progs = runner.programs(cfg.spec())
+    ts = progs.init(runner.run_keys(0)[0], cfg.hyper())
+    reference = tmp_path / "one_device.npz"
+    ckpt.save(reference, jax.device_get(progs.chunk(ts, cfg.hyper())), {})
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4")
     env["PYTHONPATH"] = os.pathsep.join([str(ROOT), str(ROOT / "tests"), env.get("PYTHONPATH", "")])
     p = subprocess.run(
-        [sys.executable, str(ROOT / "tests" / "_sharded_check.py"), str(SMOKE_SWEEP)],
+        [
+            sys.executable,
+            str(ROOT / "tests" / "_sharded_check.py"),
+            str(SMOKE_SWEEP),
+            str(reference),
+        ],
         capture_output=True,
         text=True,
         env=env,
@@ -34,9 +50,10 @@ def test_sharded_sweep_and_training_equal_unsharded():
 
 
 def test_device_requests_refused_naming_the_field():
+    cfg = vcfg.load(SMOKE)
     with pytest.raises(vcfg.ConfigError, match="train.devices = 64"):
-        device_mesh(vcfg.load(SMOKE, ["train.devices=64"]))
+        runner.device_mesh(cfg.spec(), 64)
     with pytest.raises(vcfg.ConfigError, match=r"train\.devices must lie in"):
         vcfg.load(SMOKE, ["train.devices=-1"])
-    assert device_mesh(vcfg.load(SMOKE)) is None
+    assert runner.device_mesh(cfg.spec(), 1) is None
     assert parallel.padded(6, 4) == 8 and parallel.padded(8, 4) == 8

@@ -2,36 +2,38 @@
 
 import json
 
-import jax
 import numpy as np
-from test_train import SMOKE
+import pytest
 
-from vicjax import checkpoint as ckpt
 from vicjax import config as vcfg
 from vicjax import pick
-from vicjax.train import Programs
-from vicjax.trainer import make_trainer
+
+from conftest import SMOKE
+
+pytestmark = pytest.mark.xdist_group("smoke")
 
 
-def _fake_run(path, phase):
-    """A run folder holding an initialised (untrained) policy: config.toml and a checkpoint."""
-    cfg = vcfg.load(SMOKE, [f'env.phase="{phase}"'])
-    tr = make_trainer(cfg)
-    ts = Programs(tr).init(jax.random.PRNGKey(0), tr.hyper())
-    path.mkdir(parents=True)
+def _approach_run(path, smoke_run):
+    """An approach run folder: the smoke run's config with the approach phase, and its
+    checkpoint (the policy is only read through its actor, whose shapes are the same)."""
+    src, _ = smoke_run
+    cfg = vcfg.load(SMOKE, ['env.phase="approach"', "env.success_dist=0.025"])
+    (path / "checkpoints").mkdir(parents=True)
     (path / "config.toml").write_text(vcfg.to_toml(cfg))
-    meta = {"chunk": 0, "iteration": 0, "wall_s": 0.0, "seed": 0}
-    ckpt.save(path / "checkpoints" / "last.npz", ts, meta)
+    (path / "checkpoints" / "last.npz").write_bytes((src / "checkpoints" / "last.npz").read_bytes())
     return path
 
 
-def test_pick_chains_stages_and_reports_by_mass(tmp_path, capsys):
-    a = _fake_run(tmp_path / "approach", "approach")
-    lift = _fake_run(tmp_path / "lift", "lift")
+def test_pick_chains_stages_and_reports_by_mass(tmp_path, capsys, smoke_run):
+    """Catches the stages chained wrongly (a grasp without a successful approach, a full
+    success without a lift), masses reported in the wrong bins, and runs given the wrong
+    way round."""
+    a = _approach_run(tmp_path / "approach", smoke_run)
+    lift, _ = smoke_run
     # the runs the wrong way round: refused with one line, nothing written
     assert pick.main(["--approach", str(lift), "--lift", str(a), "--episodes", "4"]) == 2
     assert "env.phase is 'lift'" in capsys.readouterr().err
-    assert not (a / "pick.json").exists()
+    assert not (a / "pick.json").exists() and not (lift / "pick.json").exists()
 
     out = tmp_path / "pick.json"
     assert (

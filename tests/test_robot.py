@@ -186,3 +186,118 @@ def test_bad_interface_and_scene_refused(tmp_path):
         robot.load("velocity")
     with pytest.raises(FileNotFoundError, match="scene file not found"):
         robot.load("torque", scene=tmp_path / "missing.xml")
+
+
+# Equivalence of vicjax's partial pipelines with MJX's own, on one grasped, moving state. Both
+# sides of both comparisons are one jitted program (one CPU compile, shared by the two tests).
+
+# The arm's joint velocities (rad/s) of the equivalence state: non-zero so that cvel, cdof_dot
+# and the Coriolis part of the bias are non-zero, and the cube and fingers are in contact.
+_QDOT = np.array([0.4, -0.3, 0.5, -0.6, 0.7, -0.8])
+
+
+def _fixed_ctrl(r):
+    """A ctrl vector with every arm motor driven (within its range) and the fingers closed."""
+    u = np.zeros(r.mj_model.nu, np.float32)
+    u[r.arm_act] = [5.0, -8.0, 6.0, 1.5, -1.0, 0.5]
+    return jnp.asarray(u)
+
+
+@pytest.fixture(scope="module")
+def equivalence():
+    """(robot, numpy outputs) of one program holding both sides of both comparisons, in
+    float32 (x64 off even if a module fixture such as scene64 left it on)."""
+    with jax.enable_x64(False):
+        return _equivalence_outputs()
+
+
+def _equivalence_outputs():
+    r = robot.load("torque")
+    m = r.model
+    u_fixed = _fixed_ctrl(r)
+
+    def control(d):
+        # a fixed ctrl vector plus gravity compensation read from d: the fixed part is the
+        # plain ctrl case; the bias part is right only if d's kinematics and velocities are
+        # this step's own (d0 below has them all zero, so a stale read is off by g(q))
+        return u_fixed.at[r.arm_act].add(d.qfrc_bias[r.arm_dof])
+
+    def program(qpos, qvel):
+        d0 = mjx.make_data(m).replace(qpos=qpos, qvel=qvel)  # every derived field stale (zero)
+        fwd = mjx.forward(m, d0)
+        part = robot.refresh_arm(m, d0)
+        u = control(fwd)
+        ref = mjx.step(m, d0.replace(ctrl=u))
+        got = robot.controlled_step(m, d0, control)
+        return {
+            "fwd": fwd,
+            "part": part,
+            "fwd_state": robot.arm_state(r, m, fwd),
+            "part_state": robot.arm_state(r, m, part),
+            "fwd_full_m": mjx.full_m(m, fwd),
+            "part_full_m": mjx.full_m(m, part),
+            "u": u,
+            "u_stale": control(d0),
+            "ref": ref,
+            "got": got,
+        }
+
+    qpos = robot.grasp_qpos(r, jnp.asarray(Q_HOME, jnp.float32))
+    qvel = jnp.zeros(r.mj_model.nv, jnp.float32).at[r.arm_dof].set(_QDOT.astype(np.float32))
+    out = jax.device_get(jax.jit(program)(qpos, qvel))
+    return r, out
+
+
+def test_controlled_step_equals_mjx_step_with_that_ctrl(equivalence):
+    """controlled_step(m, d, control) is mjx.step(m, d.replace(ctrl=u)) for the ctrl u that
+    control gives on this step's fresh data. Catches controlled_step skipping or reordering a
+    stage (no constraint solve: the fingers' grip forces vanish; no actuation: the motors do
+    nothing; Euler instead of the scene's implicitfast), and computing ctrl from stale
+    kinematics (control called before fwd_position / fwd_velocity sees a zero bias here)."""
+    r, out = equivalence
+    ref, got = out["ref"], out["got"]
+    fwd = out["fwd"]
+    # the state exercises what the test is about: contacts active, the law's input fresh
+    dt = r.timestep
+    assert np.abs(fwd.qfrc_constraint).max() > 1.0
+    assert dt * np.abs(fwd.qacc - fwd.qacc_smooth).max() > 1e-2  # qvel change from the solve
+    assert np.abs(out["u"] - out["u_stale"]).max() > 1.0  # the gravity term, N m
+    # the ctrl controlled_step applied is the one computed from fresh data
+    np.testing.assert_allclose(got.ctrl, out["u"], rtol=1e-6, atol=1e-5)
+    np.testing.assert_allclose(got.qfrc_actuator, ref.qfrc_actuator, rtol=1e-6, atol=1e-5)
+    np.testing.assert_allclose(got.qfrc_constraint, ref.qfrc_constraint, rtol=1e-6, atol=1e-4)
+    np.testing.assert_allclose(got.qpos, ref.qpos, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(got.qvel, ref.qvel, rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(got.time, ref.time, rtol=0, atol=0)
+
+
+def test_refresh_arm_gives_what_arm_state_reads_as_forward(equivalence):
+    """refresh_arm(m, d) matches mjx.forward(m, d) on every field arm_state reads, and
+    arm_state's outputs agree. Catches refresh_arm dropping a stage: no com_vel (cvel and
+    cdof_dot stay zero, so J-dot qdot and the Coriolis bias vanish), no crb (M stale), no
+    com_pos (subtree_com, cdof and the Jacobian wrong), no rne (bias stale)."""
+    r, out = equivalence
+    fwd, part = out["fwd"], out["part"]
+    assert np.abs(fwd.cvel).max() > 0.1 and np.abs(fwd.cdof_dot).max() > 0.1  # arm moving
+    for field in (
+        "site_xpos",
+        "site_xmat",
+        "xpos",
+        "xmat",
+        "subtree_com",
+        "cdof",
+        "cdof_dot",
+        "cvel",
+        "qfrc_bias",
+    ):
+        np.testing.assert_allclose(
+            getattr(part, field), getattr(fwd, field), rtol=1e-6, atol=1e-6, err_msg=field
+        )
+    np.testing.assert_allclose(out["part_full_m"], out["fwd_full_m"], rtol=1e-6, atol=1e-6)
+    want, have = out["fwd_state"], out["part_state"]
+    for field in robot.ArmState._fields:
+        np.testing.assert_allclose(
+            getattr(have, field), getattr(want, field), rtol=1e-6, atol=1e-6, err_msg=field
+        )
+    assert np.abs(want.jdot_qdot).max() > 1e-3
+    assert np.abs(want.bias - want.grav).max() > 1e-3  # Coriolis part present

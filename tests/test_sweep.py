@@ -1,8 +1,6 @@
 """Sweeps: grid expansion, bad specs, and member i of a vmapped sweep equals a single run."""
 
 import csv
-import subprocess
-import sys
 from pathlib import Path
 
 import jax
@@ -10,15 +8,16 @@ import numpy as np
 import pytest
 
 from vicjax import config as vcfg
-from vicjax import sweep
-from vicjax.train import Programs
-from vicjax.trainer import make_trainer
+from vicjax import runner, sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "experiments" / "smoke_sweep.toml"
+pytestmark = pytest.mark.xdist_group("smoke")
 
 
 def test_grid_expands_as_written():
+    """Catches members in the wrong order, a swept value not reaching its member's config,
+    and traced keys (seed, lr, controller) splitting programs or structural ones not."""
     members = sweep.expand(vcfg.load(SMOKE))
     assert len(members) == 2 * 2 * 2
     assert [(m.seed, m.values["td3.lr"], m.values["env.controller"]) for m in members[:4]] == [
@@ -42,8 +41,9 @@ def test_grid_expands_as_written():
     [
         ('seeds = [0]\ngrid = { "td3.lrr" = [1.0] }', "unknown or unsweepable key 'td3.lrr'"),
         ('seeds = [0]\ngrid = { "td3.lr" = [] }', r"sweep\.grid\.td3\.lr must be a non-empty"),
-        ('seeds = [0]\ngrid = { "td3.tau" = ["fast"] }', "'fast' is not numeric"),
-        ('seeds = [0]\ngrid = { "env.controller" = ["vik"] }', "'vik' is not one of"),
+        ('seeds = [0]\ngrid = { "td3.tau" = ["fast"] }', r"td3\.tau must be a number"),
+        ('seeds = [0]\ngrid = { "env.controller" = ["vik"] }', r"env\.controller must be one"),
+        ('seeds = [0]\ngrid = { "train.seed" = [1] }', "unknown or unsweepable key"),
         ("seeds = []", r"sweep\.seeds must be a non-empty list"),
         ("seeds = [0]\nbogus = 1", r"unknown key sweep\.bogus"),
     ],
@@ -60,25 +60,24 @@ def test_bad_sweep_spec_exits_2_naming_it(tmp_path, sweep_toml, match, capsys):
 
 
 def test_member_equals_single_run_and_seeds_differ():
+    """Member i of the vmapped program equals the same settings trained alone: catches a
+    member trained with another member's hyperparameters or key, or the traced controller
+    index picking another law than the name."""
     members = sweep.expand(vcfg.load(SMOKE))
-    assert len(members) == 8 and sweep.traced_controller(members)
-    trainer = make_trainer(members[0].config)
-    progs = sweep.SweepPrograms(trainer)
-    hyper = sweep._stack([sweep.member_hyper(m.config, True) for m in members])
-    keys = jax.numpy.stack([jax.random.split(jax.random.PRNGKey(m.seed))[0] for m in members])
-    ts = progs.init(keys, hyper)
-    ts, _ = progs.chunk(ts, hyper, True)
-    ts, _ = progs.chunk(ts, hyper, True)
-    # member 5 (seed 1, lr 1e-3, pd through the traced index), alone with pd compiled in
+    assert len(members) == 8
+    (g,) = [sweep.prepare(m) for m in sweep.group(members)]
+    ts = g.progs.init(g.keys, g.hyper)
+    ts, _ = g.progs.chunk(ts, g.hyper)
+    ts, _ = g.progs.chunk(ts, g.hyper)
+    # member 5 (seed 1, lr 1e-3, pd through the traced index), alone
     i = 5
     m = members[i]
     assert (m.seed, m.values["td3.lr"], m.values["env.controller"]) == (1, 1e-3, "pd")
-    single_tr = make_trainer(m.config)
-    single = Programs(single_tr)
-    s_hyper = single_tr.hyper()
-    s = single.init(jax.random.split(jax.random.PRNGKey(m.seed))[0], s_hyper)
-    s, _ = single.chunk(s, s_hyper, True)
-    s, _ = single.chunk(s, s_hyper, True)
+    single = runner.programs(m.config.spec())
+    s_hyper = m.config.hyper()
+    s = single.init(runner.run_keys(m.seed)[0], s_hyper)
+    s, _ = single.chunk(s, s_hyper)
+    s, _ = single.chunk(s, s_hyper)
     # XLA batches the vmapped matmuls into other kernels than the single run's, so float32
     # sums reassociate (~1e-7 relative). Adam divides each step by sqrt(v): where a gradient
     # component is ~0, that noise can flip its sign and move the weight by up to ~lr in one
@@ -109,16 +108,14 @@ def test_member_equals_single_run_and_seeds_differ():
 
 
 def test_smoke_sweep_writes_summary_of_every_member(tmp_path):
+    """`python -m vicjax.sweep` writes one summary row and one metrics file per member and
+    the learning curves; catches members lost between programs or rows misattributed."""
     out = tmp_path / "sweep"
-    subprocess.run(
-        [sys.executable, "-m", "vicjax.sweep", "--config", str(SMOKE), "--out", str(out)],
-        check=True,
-        cwd=ROOT,
-        timeout=900,
-    )
+    assert sweep.main(["--config", str(SMOKE), "--out", str(out)]) == 0
     with open(out / "summary.csv") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 8
     assert {"seed", "td3.lr", "env.controller", "success_rate", "episode_reward"} <= set(rows[0])
+    assert all(0.0 <= float(r["eval_success_rate"]) <= 1.0 for r in rows)
     assert len(list((out / "members").glob("member_*.csv"))) == 8
     assert (out / "learning_curves.png").stat().st_size > 10_000

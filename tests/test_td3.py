@@ -1,4 +1,5 @@
-"""Tests for vicjax.td3: probe tasks with known answers, delayed updates, tracing, seeding.
+"""Tests for vicjax.td3: probe tasks with known answers, the target and update equations,
+delayed updates and their metrics, tracing, seeding.
 
 Data are drawn and checked with NumPy and the jitted functions are shared between tests: on CPU
 compilation, not arithmetic, dominates the run time.
@@ -22,6 +23,7 @@ from vicjax.td3 import (
     td3_act,
     td3_explore,
     td3_init,
+    td3_target,
     td3_update,
 )
 
@@ -34,6 +36,7 @@ SMALL = TD3Config(
 PROBE = SMALL._replace(policy_delay=2)
 
 update = jax.jit(td3_update, static_argnames="cfg")
+target_fn = jax.jit(td3_target, static_argnames="cfg")
 act = jax.jit(td3_act)
 q_fn = jax.jit(q_value)
 
@@ -153,6 +156,10 @@ def test_probe_terminal_bandit_actor():
     # the optimum does not depend on s; a loose bound on the spread catches a broken actor
     assert np.max(np.abs(a - 0.3)) < 0.15
     assert np.all(np.isfinite(np.asarray(metrics["actor_loss"])))
+    # inside a scanned run too, the actor updates on every second call and only there
+    actor_updates = np.asarray(metrics["actor_updates"])
+    assert actor_updates.sum() == 1000
+    np.testing.assert_array_equal(actor_updates == 1.0, np.asarray(metrics["actor_loss"]) != 0.0)
 
 
 def test_target_noise_is_clipped():
@@ -218,13 +225,21 @@ def test_delayed_policy_and_target_updates():
             for new_t, old_t in zip(new_targets, old_targets, strict=True):
                 assert leaves_all_differ(new_t, old_t)
             assert float(metrics["actor_loss"]) != 0.0
+            assert float(metrics["actor_updates"]) == 1.0
         else:
             assert int(new.actor_opt.count) == (step - 1) // 3
             assert leaves_equal(new.actor, state.actor)
             assert leaves_equal(new.actor_opt, state.actor_opt)
             assert leaves_equal(new_targets, old_targets)
             assert float(metrics["actor_loss"]) == 0.0
-        assert set(metrics) == {"critic_loss", "actor_loss", "q_mean", "target_mean"}
+            assert float(metrics["actor_updates"]) == 0.0
+        assert set(metrics) == {
+            "critic_loss",
+            "actor_loss",
+            "q_mean",
+            "target_mean",
+            "actor_updates",
+        }
         for value in metrics.values():
             assert value.shape == () and np.isfinite(float(value))
         state = new
@@ -270,6 +285,142 @@ def test_update_equations():
     ):
         for p, t, n in zip(leaves(online), leaves(old_t), leaves(new_t), strict=True):
             np.testing.assert_allclose(n, 0.25 * p + 0.75 * t, rtol=1e-5, atol=1e-7)
+
+
+def scaled_last_layer(net, scale):
+    last = net[-1]
+    return (*net[:-1], Dense(w=last.w * scale, b=last.b * scale))
+
+
+def moved_target_state():
+    """Online and target networks from two different inits, every last layer scaled by 500.
+
+    At init pi(s) and Q are about 3e-3 and the targets equal the online nets, so a bug that
+    swaps a target for an online net, drops the smoothing or mis-scales the reward changes y by
+    about as little as the tolerance. Here pi' ~ 0.3 (up to 0.9) and Q, Q' ~ 1, each target net
+    gives clearly different outputs from its online net, and Q1' and Q2' overlap, so each is the
+    minimum in y for about half the rows (with key 1, say, Q1' < Q2' everywhere and a bug in
+    Q2' would never show).
+    """
+    online = td3_init(jax.random.key(0), SMALL)
+    other = td3_init(jax.random.key(3), SMALL)
+    nets = {}
+    for name in ("actor", "critic1", "critic2"):
+        nets[name] = scaled_last_layer(getattr(online, name), 500.0)
+        nets[name + "_target"] = scaled_last_layer(getattr(other, name), 500.0)
+    return online._replace(**nets)
+
+
+# sigma = c: |sigma eps| > c, i.e. the noise clip is active, for P(|eps| > 1) = 32% of draws
+SMOOTH_HP = TD3Hparams(gamma=0.7, target_noise=0.5, target_noise_clip=0.5)
+
+
+def np_target(state, batch, key, hp, reward_norm):
+    """y of thesis Eq. 2.16-2.17 combined in NumPy (float64) from the networks' outputs. eps is
+    drawn as ``target_action`` draws it: ``jax.random.normal`` on the key td3_update is given.
+    Also returns the parts of y, to check the test's power."""
+    r = batch.reward.astype(np.float64)
+    if reward_norm:
+        r = (r - np.mean(r)) / (np.std(r) + 1e-6)
+    pi = np.asarray(act(state.actor_target, batch.next_obs))
+    eps = np.asarray(jax.random.normal(key, pi.shape, jnp.float32), np.float64)
+    sigma, c = float(hp.target_noise), float(hp.target_noise_clip)
+    a_next = np.clip(pi + np.clip(sigma * eps, -c, c), -1.0, 1.0).astype(np.float32)
+    q1 = np.asarray(q_fn(state.critic1_target, batch.next_obs, a_next), np.float64)
+    q2 = np.asarray(q_fn(state.critic2_target, batch.next_obs, a_next), np.float64)
+    y = r + float(hp.gamma) * (1.0 - batch.terminated) * np.minimum(q1, q2)
+    return y, {"noise_clipped": np.abs(sigma * eps) > c, "pi": pi, "q1": q1, "q2": q2}
+
+
+def check_update_regresses_on(state, batch, key, cfg, hp, y):
+    """td3_update's critic loss and target mean are those of the NumPy target y: catches a bug
+    inside td3_update itself (one that does not go through td3_target)."""
+    _, metrics = update(state, batch, key, cfg=cfg, hp=hp)
+    q1 = np.asarray(q_fn(state.critic1, batch.obs, batch.action), np.float64)
+    q2 = np.asarray(q_fn(state.critic2, batch.obs, batch.action), np.float64)
+    np.testing.assert_allclose(
+        float(metrics["critic_loss"]), np.mean((q1 - y) ** 2) + np.mean((q2 - y) ** 2), rtol=1e-5
+    )
+    np.testing.assert_allclose(float(metrics["target_mean"]), np.mean(y), rtol=1e-5, atol=1e-6)
+
+
+def test_smoothed_target_equation():
+    """y = r + gamma (1 - d) min(Q1'(s', a'), Q2'(s', a')) with the smoothed
+    a' = clip(pi'(s') + clip(sigma eps, -c, c), -1, 1), element by element, from td3_target and
+    through td3_update's critic loss. Catches dropping the smoothing (or its noise clip), and
+    evaluating the target with the online actor or critics instead of the target ones."""
+    state = moved_target_state()
+    batch = random_batch(3, SMALL, lambda a: a[..., 0], 0.0)
+    batch = batch._replace(terminated=(np.arange(BATCH) % 2).astype(np.float32))
+    key = jax.random.key(5)
+    y, parts = np_target(state, batch, key, SMOOTH_HP, reward_norm=False)
+
+    # The test's power: the noise clip is active for a good fraction of draws, each target
+    # critic is the minimum on a good fraction of the bootstrapped rows, and the unsmoothed
+    # target and the one from the online nets are both far from y (atol 1e-5 below).
+    assert 0.15 < np.mean(parts["noise_clipped"]) < 0.5
+    live = batch.terminated == 0.0
+    assert 0.25 < np.mean((parts["q1"] < parts["q2"])[live]) < 0.75
+    a_online = np.asarray(act(state.actor, batch.next_obs))
+    for actor_out, c1, c2, what in (
+        (parts["pi"], state.critic1_target, state.critic2_target, "no smoothing"),
+        (a_online, state.critic1, state.critic2, "online nets"),
+    ):
+        q = np.minimum(q_fn(c1, batch.next_obs, actor_out), q_fn(c2, batch.next_obs, actor_out))
+        wrong = batch.reward + 0.7 * (1.0 - batch.terminated) * np.asarray(q)
+        assert np.mean(np.abs(wrong - y)[live]) > 1e-2, what
+    assert np.std(y) > 0.3  # Q of order 1, not 3e-3
+
+    np.testing.assert_allclose(
+        target_fn(state, batch, key, cfg=SMALL, hp=SMOOTH_HP), y, rtol=1e-5, atol=1e-5
+    )
+    check_update_regresses_on(state, batch, key, SMALL, SMOOTH_HP, y)
+
+
+def test_reward_norm_elementwise():
+    """With reward_norm, the reward in y is (r - mean r) / (std r + 1e-6) element by element, on
+    rewards with std about 50 and mean 20. Catches normalising without dividing by the std, or
+    dividing by the variance: on the batch mean (target_mean) all three read 0."""
+    cfg = SMALL._replace(reward_norm=True)
+    state = moved_target_state()
+    batch = random_batch(4, cfg, lambda a: a[..., 0], 0.0)
+    reward = np.random.default_rng(4).normal(20.0, 50.0, BATCH).astype(np.float32)
+    # terminal rows: y is the normalised reward itself; live rows add the bootstrap
+    batch = batch._replace(reward=reward, terminated=(np.arange(BATCH) % 2).astype(np.float32))
+    assert 30.0 < np.std(reward) < 70.0  # far from 1, so std, 1 and std^2 are all far apart
+    key = jax.random.key(6)
+    y, _ = np_target(state, batch, key, SMOOTH_HP, reward_norm=True)
+
+    got = np.asarray(target_fn(state, batch, key, cfg=cfg, hp=SMOOTH_HP))
+    done = batch.terminated == 1.0
+    expected_r = (reward - np.mean(reward, dtype=np.float64)) / (
+        np.std(reward, dtype=np.float64) + 1e-6
+    )
+    np.testing.assert_allclose(got[done], expected_r[done], rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(got, y, rtol=1e-5, atol=1e-5)
+    check_update_regresses_on(state, batch, key, cfg, SMOOTH_HP, y)
+
+
+def test_actor_updates_metric():
+    """Over policy_delay consecutive updates exactly one reports actor_updates = 1 with a
+    nonzero actor_loss, the others 0 and 0, so sum(actor_loss) / sum(actor_updates) is the
+    mean actor loss. Catches a flag that is always 1 (or never): a caller would then average
+    actor_loss over all updates and read 1 / policy_delay of it."""
+    # start mid-cycle (step 1), so the delayed update is neither the first nor the last call
+    state = td3_init(jax.random.key(0), SMALL)._replace(step=jnp.int32(1))
+    hp = TD3Hparams(actor_lr=1e-3, critic_lr=1e-3)
+    keys = jax.random.split(jax.random.key(1), SMALL.policy_delay)
+    history = []
+    for i in range(SMALL.policy_delay):
+        state, metrics = update(
+            state, random_batch(10 + i, SMALL, neg_sq, 0.0), keys[i], cfg=SMALL, hp=hp
+        )
+        assert metrics["actor_updates"].dtype == jnp.float32
+        history.append((float(metrics["actor_updates"]), float(metrics["actor_loss"])))
+    flags, losses = np.array(history).T
+    np.testing.assert_array_equal(flags, [0.0, 1.0, 0.0])  # steps 2, 3, 4: only 3 is delayed
+    np.testing.assert_array_equal(losses != 0.0, flags == 1.0)
+    assert losses.sum() / flags.sum() == losses[1]
 
 
 def test_terminal_cuts_bootstrap():

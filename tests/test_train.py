@@ -1,5 +1,7 @@
 """`python -m vicjax.train`: every output of the smoke run, kill-and-resume equality, exit
-status 2 on bad input with nothing written, and no flax/optax/brax import."""
+status 2 on bad input with nothing written, and no flax/optax/brax import. The runs are in
+this process (sharing the smoke run's compiled programs); only the run that is killed is a
+subprocess."""
 
 import csv
 import json
@@ -16,8 +18,11 @@ import pytest
 from vicjax import checkpoint, tb
 from vicjax import train as vtrain
 
+from conftest import SMOKE
+
 ROOT = Path(__file__).resolve().parents[1]
-SMOKE = str(ROOT / "experiments" / "smoke.toml")
+SMOKE = str(SMOKE)
+pytestmark = pytest.mark.xdist_group("smoke")
 
 
 def _train(*args, **kw):
@@ -31,18 +36,12 @@ def _train(*args, **kw):
     )
 
 
-@pytest.fixture(scope="module")
-def smoke_run(tmp_path_factory):
-    out = tmp_path_factory.mktemp("smoke") / "run"
-    p = _train("--config", SMOKE, "--out", str(out))
-    log, _ = p.communicate(timeout=900)
-    assert p.returncode == 0, log
-    return out, log
-
-
 def test_smoke_run_writes_every_output(smoke_run):
+    """Catches a missing or malformed output of the main job (config, metrics rows per
+    chunk, TensorBoard events, checkpoint meta, eval.json) and a silent compile."""
     out, log = smoke_run
-    assert "steps/s" in log and "success" in log
+    assert "steps/s" in log and "success" in log and "left ~" in log
+    assert "compiling the training program" in log and "compiled in" in log
     from vicjax import config as vcfg
 
     assert vcfg.load(out / "config.toml") == vcfg.load(SMOKE)
@@ -69,14 +68,15 @@ def test_smoke_run_writes_every_output(smoke_run):
     assert meta["chunk"] == 3 and meta["iteration"] == 40
     ev = json.loads((out / "eval.json").read_text())
     assert ev["episodes"] >= 8 and 0.0 <= ev["success_rate"] <= 1.0
-    assert set(ev["success_by_mass"]) == {"[1,2)", "[2,3)", "[3,4]"}
+    assert set(ev["success_by_mass"]) == {"1_2kg", "2_3kg", "3_4kg"}
     assert ev["final_distance_m"] > 0
     assert not list(out.rglob("*.tmp"))  # atomic writes leave no temporaries
+    assert (out / "curves.png").stat().st_size > 10_000
 
 
 def _leaves(path):
     with np.load(path) as z:
-        return {k: z[k] for k in z.files if k.startswith("leaf_")}
+        return {k: z[k] for k in z.files if k != "meta"}
 
 
 def _rows(path, drop=("wall_s", "env_steps_per_s")):
@@ -84,12 +84,13 @@ def _rows(path, drop=("wall_s", "env_steps_per_s")):
         return [{k: v for k, v in r.items() if k not in drop} for r in csv.DictReader(f)]
 
 
-def test_kill_after_checkpoint_and_resume_equals_uninterrupted(tmp_path):
+def test_kill_after_checkpoint_and_resume_equals_uninterrupted(tmp_path, smoke_run, capsys):
+    """A run killed (SIGKILL) after a checkpoint and resumed equals the uninterrupted run
+    bitwise: catches a checkpoint that misses part of the state (key, replay position,
+    iteration), metrics rows duplicated or lost on resume, and a non-atomic checkpoint."""
     extra = ["--set", "train.iterations=80", "--set", "train.checkpoint_every=1"]
     full = tmp_path / "full"
-    p = _train("--config", SMOKE, "--out", str(full), *extra)
-    log, _ = p.communicate(timeout=900)
-    assert p.returncode == 0, log
+    assert vtrain.main(["--config", SMOKE, "--out", str(full), *extra]) == 0
 
     cut = tmp_path / "cut"
     p = _train("--config", SMOKE, "--out", str(cut), *extra, start_new_session=True)
@@ -110,22 +111,21 @@ def test_kill_after_checkpoint_and_resume_equals_uninterrupted(tmp_path):
     assert checkpoint.read_meta(ck)["chunk"] < 7, "the kill came too late to test resuming"
     assert not (cut / "eval.json").exists()
 
-    p = _train("--config", SMOKE, "--out", str(cut), *extra, "--resume")
-    log, _ = p.communicate(timeout=900)
-    assert p.returncode == 0, log
+    assert vtrain.main(["--config", SMOKE, "--out", str(cut), *extra, "--resume"]) == 0
 
     a, b = _leaves(full / "checkpoints" / "last.npz"), _leaves(ck)
     assert a.keys() == b.keys()
     for k in a:
         np.testing.assert_array_equal(a[k], b[k], err_msg=k)
     assert _rows(full / "metrics.csv") == _rows(cut / "metrics.csv")
-    timing = ("wall_s_total", "wall_s_train", "first_chunk_s_including_compile", "eval_s")
+    timing = ("wall_s_total", "wall_s_train", "compile_s", "eval_s")
     ea = {k: v for k, v in json.loads((full / "eval.json").read_text()).items() if k not in timing}
     eb = {k: v for k, v in json.loads((cut / "eval.json").read_text()).items() if k not in timing}
     assert ea == eb
 
 
 def _main(capsys, *argv):
+    capsys.readouterr()
     code = vtrain.main(list(argv))
     err = capsys.readouterr().err.strip().splitlines()
     return code, err
@@ -183,27 +183,26 @@ def test_train_imports_no_flax_optax_brax():
     subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)
 
 
-def test_evaluate_cli_writes_eval_and_plots(smoke_run, tmp_path):
+def test_evaluate_cli_writes_eval_and_plots(smoke_run, tmp_path, capsys):
+    """`python -m vicjax.evaluate` on the smoke run: catches an evaluation that loads the
+    wrong checkpoint, counts more than each environment's first episode, or writes no plots;
+    a bad run folder exits 2 with one line."""
+    from vicjax import evaluate
+
     out, _ = smoke_run
     dest = tmp_path / "eval"
-    p = subprocess.run(
-        [sys.executable, "-m", "vicjax.evaluate", str(out), "--episodes", "8", "--out", str(dest)],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=900,
-    )
-    assert p.returncode == 0, p.stdout + p.stderr
+    assert evaluate.main([str(out), "--episodes", "8", "--out", str(dest)]) == 0
     ev = json.loads((dest / "eval.json").read_text())
-    assert ev["episodes"] >= 8 and ev["iteration"] == 40
-    assert set(ev["success_by_mass"]) == {"[1,2)", "[2,3)", "[3,4]"}
-    for png in ("trajectories.png", "distance_per_axis.png"):
+    assert ev["episodes"] == 8 and ev["iteration"] == 40
+    assert set(ev["success_by_mass"]) <= {"1_2kg", "2_3kg", "3_4kg"}
+    # the same policy and evaluation keys as training's own evaluation: the same result
+    trained = json.loads((out / "eval.json").read_text())
+    assert ev["success_rate"] == trained["success_rate"]
+    assert ev["episode_reward"] == pytest.approx(trained["episode_reward"], rel=1e-6)
+    k = ev["stiffness_by_mass_n_per_m"]
+    assert k and all(len(v) == 3 and all(0.0 <= x <= 1200.0 for x in v) for v in k.values())
+    for png in ("trajectories.png", "distance_per_axis.png", "stiffness.png"):
         assert (dest / png).stat().st_size > 10_000
-    bad = subprocess.run(
-        [sys.executable, "-m", "vicjax.evaluate", str(tmp_path / "none")],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1
+    capsys.readouterr()
+    assert evaluate.main([str(tmp_path / "none")]) == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1

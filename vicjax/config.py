@@ -1,11 +1,19 @@
 """Typed run configuration: TOML sections [env], [td3], [train] (and [sweep] for sweeps).
 
-Owns loading (`tomllib`), `--set section.key=value` overrides written in TOML syntax, type and
-range validation before anything compiles (errors name the field and what is allowed), the
-split into static settings (shapes, counts, names: changing one recompiles) and traced
-hyperparameters (floats a sweep may vmap over), and writing the resolved config back as TOML.
-Derived values (substeps, thesis defaults filled in) are computed, never written back into the
-user's sections.
+Owns loading (`tomllib`), `--set section.key=value` overrides written in TOML syntax, and the
+one contract between a config and the jitted core. Every field is declared once, with its
+role, its range or choices, where its section declares it:
+
+- `static`: shapes, counts, names and flags that the program is built from; they go into the
+  hashable `TrainSpec` (`Config.spec()`), and two values are two programs;
+- `traced`: floats (and the controller's index) that go into `Hyper` (`Config.hyper()`), so a
+  sweep may vmap over them inside one program;
+- `host`: settings of the host loop (seed, iterations, evaluation size, checkpoints, devices)
+  that no program reads.
+
+One validator per rule, before anything compiles; errors name the field and what is allowed.
+Derived values are computed (`spec()`, `hyper()`), never written back into the sections; the
+resolved config is written as TOML next to a run's outputs.
 """
 
 from __future__ import annotations
@@ -21,72 +29,84 @@ from vicjax import dynamics as dyn
 from vicjax import env as vic_env
 from vicjax import robot
 from vicjax.td3 import TD3Config, TD3Hparams
+from vicjax.trainer import Hyper, TrainSpec
+
+ROLES = ("static", "traced", "host")
 
 
 class ConfigError(ValueError):
     """A config that cannot run; the message names the field or file and what is allowed."""
 
 
-def _range(lo=None, hi=None, lo_open=False, hi_open=False):
-    return {"lo": lo, "hi": hi, "lo_open": lo_open, "hi_open": hi_open}
+def _f(default, role, lo=None, hi=None, *, lo_open=False, hi_open=False, choices=None, doc=""):
+    """A config field: its default, role and allowed values, declared once."""
+    meta = {"role": role, "lo": lo, "hi": hi, "lo_open": lo_open, "hi_open": hi_open}
+    meta.update(choices=choices, doc=doc)
+    return dataclasses.field(default=default, metadata=meta)
+
+
+INF = math.inf
 
 
 @dataclasses.dataclass(frozen=True)
 class EnvSection:
-    phase: str = "lift"
-    controller: str = "vic"
-    interface: str = "admittance"
-    obs: str = "thesis"
-    goal: str = "thesis"
-    num_envs: int = 16
-    control_dt: float = 0.0  # s; 0 means the thesis's period for the phase
-    physics_dt: float = 0.002
-    episode_steps: int = 50
-    ik_iters: int = 8
-    mass_range: tuple[float, float] = (1.0, 4.0)  # kg
-    k_range: tuple[float, float] = (-1200.0, 1200.0)  # N/m at actions -1 and +1
-    k_fixed: float = 480.0
-    k_rot: float = 50.0
-    xi: float = 10.0
-    m_d: float = 3.0
-    k_ad: float = 1.0
-    d_max: float = 0.2
-    success_dist: float = 0.0  # m; 0 means the thesis's radius for the phase
-    axis_tol: float = 0.0  # m; 0 means the thesis's tolerance for the phase
-    drop_dist: float = 0.03
+    phase: str = _f("lift", "static", choices=vic_env.TASKS)
+    controller: str = _f("vic", "traced", choices=dyn.CONTROLLERS)
+    interface: str = _f("admittance", "static", choices=robot.INTERFACES)
+    obs: str = _f("thesis", "static", choices=vic_env.OBS_MODES)
+    goal: str = _f("thesis", "static", choices=vic_env.GOAL_MODES)
+    num_envs: int = _f(16, "static", 1, 1 << 20)
+    control_dt: float = _f(0.2, "static", 0.0, 2.0, lo_open=True, doc="s; thesis 0.2 lift, 0.5")
+    physics_dt: float = _f(0.002, "static", 1e-4, 0.02)
+    episode_steps: int = _f(50, "static", 1, 10_000)
+    ik_iters: int = _f(8, "static", 1, 100)
+    mass_range: tuple[float, float] = _f((1.0, 4.0), "traced", doc="kg")
+    k_range: tuple[float, float] = _f((-1200.0, 1200.0), "traced", -1e5, 1e5, doc="N/m at -1, +1")
+    k_fixed: float = _f(480.0, "traced", -1e5, 1e5)
+    k_rot: float = _f(50.0, "traced", 0.0, 1e4)
+    xi: float = _f(10.0, "traced", 0.0, 100.0)
+    m_d: float = _f(3.0, "traced", 0.0, 1e3, lo_open=True)
+    k_ad: float = _f(1.0, "traced", 0.0, 1e5)
+    d_max: float = _f(0.2, "traced", 0.0, 1.0, lo_open=True)
+    success_dist: float = _f(0.035, "traced", 0.0, 0.5, doc="m; thesis 0.035 lift, 0.025")
+    axis_tol: float = _f(0.01, "traced", 0.0, 0.5, doc="m; thesis 0.01 lift, 0.005 approach")
+    drop_dist: float = _f(0.03, "traced", 0.0, 0.5, lo_open=True)
+    end_on_success: bool = _f(True, "traced", doc="thesis: the first arrival ends the episode")
+    hold_steps: int = _f(5, "traced", 1, 10_000, doc="held: within success_dist this long")
 
 
 @dataclasses.dataclass(frozen=True)
 class TD3Section:
-    lr: float = 3e-5  # actor and critic, unless actor_lr / critic_lr are set (> 0)
-    actor_lr: float = 0.0
-    critic_lr: float = 0.0
-    gamma: float = 0.9
-    tau: float = 0.01
-    policy_delay: int = 3
-    batch_size: int = 300
-    buffer_size: int = 500_000
-    warmup_steps: int = 300  # env steps of uniformly random actions before the policy acts
-    explore_noise: float = 0.1
-    target_noise: float = 0.1
-    target_noise_clip: float = 0.2
-    updates_per_iteration: int = 1  # gradient updates after each step of all environments
-    reward_norm: bool = True
-    actor_hidden: tuple[int, ...] = (256, 256, 256, 256)
-    critic_hidden: tuple[int, ...] = (256, 256, 256)
-    max_grad_norm: float = 0.0  # 0: no clipping
+    lr: float = _f(3e-5, "traced", 0.0, 1.0, lo_open=True, doc="actor and critic")
+    gamma: float = _f(0.9, "traced", 0.0, 1.0, hi_open=True)
+    tau: float = _f(0.01, "traced", 0.0, 1.0, lo_open=True)
+    explore_noise: float = _f(0.1, "traced", 0.0, 10.0)
+    target_noise: float = _f(0.1, "traced", 0.0, 10.0)
+    target_noise_clip: float = _f(0.2, "traced", 0.0, 10.0)
+    policy_delay: int = _f(3, "static", 1, 1000)
+    batch_size: int = _f(300, "static", 1, 1 << 20)
+    buffer_size: int = _f(500_000, "static", 1, 1 << 28)
+    warmup_steps: int = _f(300, "static", 0, 1 << 40, doc="env steps of random actions")
+    updates_per_iteration: int = _f(1, "static", 0, 100_000, doc="after each step of all envs")
+    reward_norm: bool = _f(True, "static")
+    actor_hidden: tuple[int, ...] = _f((256, 256, 256, 256), "static", 1, 65536)
+    critic_hidden: tuple[int, ...] = _f((256, 256, 256), "static", 1, 65536)
+    max_grad_norm: float = _f(INF, "static", 0.0, INF, lo_open=True, doc="inf: no clipping")
 
 
 @dataclasses.dataclass(frozen=True)
 class TrainSection:
-    seed: int = 0
-    iterations: int = 450 * 50  # steps of all environments (thesis: 450 episodes x 50 steps)
-    chunk: int = 50  # iterations per jitted chunk between host-side logging
-    checkpoint_every: int = 10  # chunks
-    eval_episodes: int = 256
+    seed: int = _f(0, "host", 0, 2**31 - 1)
+    iterations: int = _f(450 * 50, "host", 1, 1 << 40, doc="steps of all environments")
+    chunk: int = _f(50, "static", 1, 1 << 20, doc="iterations per jitted chunk")
+    checkpoint_every: int = _f(10, "host", 1, 1 << 20, doc="chunks")
+    eval_episodes: int = _f(256, "host", 1, 1 << 24)
     # devices a run spreads over (0: every visible one): a single run shards its environment
     # batch (learner replicated, gradients averaged); a sweep shards its members
-    devices: int = 1
+    devices: int = _f(1, "host", 0, 4096)
+
+
+SECTIONS = {"env": EnvSection, "td3": TD3Section, "train": TrainSection}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -94,26 +114,45 @@ class Config:
     env: EnvSection = EnvSection()
     td3: TD3Section = TD3Section()
     train: TrainSection = TrainSection()
-    sweep: dict = dataclasses.field(default_factory=dict)  # parsed by vicjax.sweep
+    sweep: dict = dataclasses.field(default_factory=dict, hash=False, compare=True)
 
-    # ---- derived views ------------------------------------------------------------------
-    def env_config(self, num_envs: int | None = None) -> vic_env.EnvConfig:
-        e = self.env
-        return vic_env.EnvConfig(
+    # ---- the contract with the jitted core ------------------------------------------------
+    def spec(self) -> TrainSpec:
+        """Everything a program is built from (the `static` fields), hashable."""
+        e, t = self.env, self.td3
+        env = vic_env.EnvConfig(
             phase=e.phase,
-            controller=e.controller,
             interface=e.interface,
             obs=e.obs,
             goal=e.goal,
-            num_envs=num_envs or e.num_envs,
-            control_dt=e.control_dt or None,
+            num_envs=e.num_envs,
+            control_dt=e.control_dt,
             physics_dt=e.physics_dt,
             episode_steps=e.episode_steps,
             ik_iters=e.ik_iters,
         )
+        td3 = TD3Config(
+            obs_dim=env.obs_dim,
+            act_dim=env.act_dim,
+            actor_hidden=tuple(t.actor_hidden),
+            critic_hidden=tuple(t.critic_hidden),
+            policy_delay=t.policy_delay,
+            reward_norm=t.reward_norm,
+            max_grad_norm=None if math.isinf(t.max_grad_norm) else t.max_grad_norm,
+        )
+        return TrainSpec(
+            env=env,
+            td3=td3,
+            batch_size=t.batch_size,
+            updates_per_iteration=t.updates_per_iteration,
+            buffer_size=t.buffer_size,
+            warmup_steps=t.warmup_steps,
+            chunk=self.train.chunk,
+        )
 
-    def env_params(self) -> vic_env.EnvParams:
-        e = self.env
+    def hyper(self) -> Hyper:
+        """Everything a program traces (the `traced` fields)."""
+        e, t = self.env, self.td3
         law = dyn.LawParams(
             k_low=e.k_range[0],
             k_high=e.k_range[1],
@@ -124,103 +163,74 @@ class Config:
             k_ad=e.k_ad,
             d_max=e.d_max,
         )
-        p = vic_env.default_params(self.env_config(), law=law)
-        return p._replace(
+        env = vic_env.EnvParams(
+            law=law,
             mass_low=e.mass_range[0],
             mass_high=e.mass_range[1],
-            success_dist=e.success_dist or p.success_dist,
-            axis_tol=e.axis_tol or p.axis_tol,
+            success_dist=e.success_dist,
+            axis_tol=e.axis_tol,
             drop_dist=e.drop_dist,
+            controller=dyn.CONTROLLERS.index(e.controller),
+            end_on_success=e.end_on_success,
+            hold_steps=e.hold_steps,
         )
-
-    def td3_config(self) -> TD3Config:
-        cfg = self.env_config()
-        t = self.td3
-        return TD3Config(
-            obs_dim=cfg.obs_dim,
-            act_dim=cfg.act_dim,
-            actor_hidden=tuple(t.actor_hidden),
-            critic_hidden=tuple(t.critic_hidden),
-            policy_delay=t.policy_delay,
-            reward_norm=t.reward_norm,
-            max_grad_norm=t.max_grad_norm or None,
-        )
-
-    def td3_hparams(self) -> TD3Hparams:
-        t = self.td3
-        return TD3Hparams(
-            actor_lr=t.actor_lr or t.lr,
-            critic_lr=t.critic_lr or t.lr,
+        td3 = TD3Hparams(
+            actor_lr=t.lr,
+            critic_lr=t.lr,
             gamma=t.gamma,
             tau=t.tau,
             target_noise=t.target_noise,
             target_noise_clip=t.target_noise_clip,
             explore_noise=t.explore_noise,
         )
+        return Hyper(td3=td3, env=env)
+
+    def host(self, *, seed: bool = True) -> tuple:
+        """The `host` fields as (key, value) pairs (without the seed if seed=False)."""
+        return tuple((k, v) for k, v in values(self, "host") if seed or k != "train.seed")
 
 
-SECTIONS = {"env": EnvSection, "td3": TD3Section, "train": TrainSection}
-
-# Allowed values and ranges, checked before anything compiles.
-CHOICES = {
-    "env.phase": dyn.PHASES,
-    "env.controller": dyn.CONTROLLERS,
-    "env.interface": robot.INTERFACES,
-    "env.obs": vic_env.OBS_MODES,
-    "env.goal": vic_env.GOAL_MODES,
-}
-RANGES = {
-    "env.num_envs": _range(1, 1 << 20),
-    "env.control_dt": _range(0.0, 2.0),
-    "env.physics_dt": _range(1e-4, 0.02),
-    "env.episode_steps": _range(1, 10_000),
-    "env.ik_iters": _range(1, 100),
-    "env.k_fixed": _range(-1e5, 1e5),
-    "env.k_rot": _range(0.0, 1e4),
-    "env.xi": _range(0.0, 100.0),
-    "env.m_d": _range(0.0, 1e3, lo_open=True),
-    "env.k_ad": _range(0.0, 1e5),
-    "env.d_max": _range(0.0, 1.0, lo_open=True),
-    "env.success_dist": _range(0.0, 0.5),
-    "env.axis_tol": _range(0.0, 0.5),
-    "env.drop_dist": _range(0.0, 0.5, lo_open=True),
-    "td3.lr": _range(0.0, 1.0, lo_open=True),
-    "td3.actor_lr": _range(0.0, 1.0),
-    "td3.critic_lr": _range(0.0, 1.0),
-    "td3.gamma": _range(0.0, 1.0, hi_open=True),
-    "td3.tau": _range(0.0, 1.0, lo_open=True),
-    "td3.policy_delay": _range(1, 1000),
-    "td3.batch_size": _range(1, 1 << 20),
-    "td3.buffer_size": _range(1, 1 << 28),
-    "td3.warmup_steps": _range(0, 1 << 40),
-    "td3.explore_noise": _range(0.0, 10.0),
-    "td3.target_noise": _range(0.0, 10.0),
-    "td3.target_noise_clip": _range(0.0, 10.0),
-    "td3.updates_per_iteration": _range(0, 100_000),
-    "td3.max_grad_norm": _range(0.0, 1e6),
-    "train.seed": _range(0, 2**31 - 1),
-    "train.iterations": _range(1, 1 << 40),
-    "train.chunk": _range(1, 1 << 20),
-    "train.checkpoint_every": _range(1, 1 << 20),
-    "train.eval_episodes": _range(1, 1 << 24),
-    "train.devices": _range(0, 4096),
-}
+def fields() -> dict[str, dataclasses.Field]:
+    """Every config field by its "section.key" name."""
+    return {f"{s}.{f.name}": f for s, cls in SECTIONS.items() for f in dataclasses.fields(cls)}
 
 
-def _fmt_range(r) -> str:
-    lo = "(" if r["lo_open"] else "["
-    hi = ")" if r["hi_open"] else "]"
-    return f"{lo}{r['lo']:g}, {r['hi']:g}{hi}"
+def keys(role: str) -> tuple[str, ...]:
+    """The "section.key" names of one role."""
+    if role not in ROLES:
+        raise ValueError(f"role must be one of {ROLES}, got {role!r}")
+    return tuple(k for k, f in fields().items() if f.metadata["role"] == role)
 
 
-def _in_range(v, r) -> bool:
-    if r["lo"] is not None and (v < r["lo"] or (r["lo_open"] and v == r["lo"])):
+def get(cfg: Config, key: str) -> Any:
+    section, name = key.split(".")
+    return getattr(getattr(cfg, section), name)
+
+
+def values(cfg: Config, role: str) -> tuple:
+    return tuple((k, get(cfg, k)) for k in keys(role))
+
+
+def choices(key: str):
+    """The allowed names of a field that takes names (None for numeric fields)."""
+    return fields()[key].metadata["choices"]
+
+
+# ---- validation: one validator per rule ---------------------------------------------------------
+def _fmt_range(m) -> str:
+    lo = "(" if m["lo_open"] else "["
+    hi = ")" if m["hi_open"] else "]"
+    return f"{lo}{m['lo']:g}, {m['hi']:g}{hi}"
+
+
+def _in_range(v, m) -> bool:
+    if m["lo"] is not None and (v < m["lo"] or (m["lo_open"] and v == m["lo"])):
         return False
-    return not (r["hi"] is not None and (v > r["hi"] or (r["hi_open"] and v == r["hi"])))
+    return not (m["hi"] is not None and (v > m["hi"] or (m["hi_open"] and v == m["hi"])))
 
 
 def _coerce(field: str, value: Any, typ: Any) -> Any:
-    """Checks a TOML value against a dataclass field's type; ints are accepted for floats."""
+    """Checks a TOML value against a field's type; ints are accepted for floats."""
     origin = typing.get_origin(typ)
     if typ is bool:
         if not isinstance(value, bool):
@@ -233,8 +243,8 @@ def _coerce(field: str, value: Any, typ: Any) -> Any:
     if typ is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ConfigError(f"{field} must be a number, got {value!r}")
-        if not math.isfinite(value):
-            raise ConfigError(f"{field} must be finite, got {value!r}")
+        if math.isnan(value):
+            raise ConfigError(f"{field} must be a number, got nan")
         return float(value)
     if typ is str:
         if not isinstance(value, str):
@@ -256,43 +266,36 @@ def _coerce(field: str, value: Any, typ: Any) -> Any:
     raise ConfigError(f"{field}: unsupported type {typ}")  # pragma: no cover
 
 
-def _section(name: str, cls, raw: dict) -> Any:
-    if not isinstance(raw, dict):
-        raise ConfigError(f"[{name}] must be a table, got {raw!r}")
-    hints = typing.get_type_hints(cls)
-    known = [f.name for f in dataclasses.fields(cls)]
-    values = {}
-    for key, value in raw.items():
-        if key not in hints:
-            raise ConfigError(f"unknown key {name}.{key} (allowed: {', '.join(known)})")
-        values[key] = _coerce(f"{name}.{key}", value, hints[key])
-    return cls(**values)
+def _check_field(key: str, f: dataclasses.Field, v: Any) -> None:
+    """A field's own rule: its choices, or its range (for every entry of a list), and
+    finiteness unless its range reaches infinity."""
+    m = f.metadata
+    if m["choices"] is not None:
+        if v not in m["choices"]:
+            raise ConfigError(f"{key} must be one of {list(m['choices'])}, got {v!r}")
+        return
+    entries = v if isinstance(v, tuple) else (v,)
+    for x in entries:
+        if isinstance(x, bool):
+            continue
+        if isinstance(x, float) and math.isinf(x) and m["hi"] != INF:
+            raise ConfigError(f"{key} must be finite, got {v!r}")
+        if m["lo"] is not None and not _in_range(x, m):
+            raise ConfigError(f"{key} must lie in {_fmt_range(m)}, got {v!r}")
 
 
-def _validate(cfg: Config) -> None:
-    for section in SECTIONS:
-        obj = getattr(cfg, section)
-        for f in dataclasses.fields(obj):
-            key = f"{section}.{f.name}"
-            v = getattr(obj, f.name)
-            if key in CHOICES and v not in CHOICES[key]:
-                raise ConfigError(f"{key} must be one of {list(CHOICES[key])}, got {v!r}")
-            if key in RANGES and not _in_range(v, RANGES[key]):
-                raise ConfigError(f"{key} must lie in {_fmt_range(RANGES[key])}, got {v!r}")
+def _check_rules(cfg: Config) -> None:
+    """The rules that tie fields together, each written once."""
     e, t = cfg.env, cfg.td3
-    lo, hi = e.mass_range
-    if not (0.0 < lo <= hi <= robot.MAX_CUBE_MASS):
-        raise ConfigError(
-            f"env.mass_range must satisfy 0 < low <= high <= {robot.MAX_CUBE_MASS:g} kg, "
-            f"got [{lo:g}, {hi:g}]"
-        )
+    try:
+        vic_env.check_mass_range(*e.mass_range)
+        vic_env.check_config(cfg.spec().env)
+    except ValueError as err:
+        raise ConfigError(str(err)) from None
     if not e.k_range[0] <= e.k_range[1]:
         raise ConfigError(
             f"env.k_range must be [low, high] with low <= high, got {list(e.k_range)}"
         )
-    for i, h in enumerate(t.actor_hidden + t.critic_hidden):
-        if not 1 <= h <= 65536:
-            raise ConfigError(f"td3 hidden layer sizes must lie in [1, 65536], got {h} (entry {i})")
     if t.batch_size > t.buffer_size:
         raise ConfigError(
             f"td3.batch_size ({t.batch_size}) must not exceed td3.buffer_size ({t.buffer_size})"
@@ -301,10 +304,26 @@ def _validate(cfg: Config) -> None:
         raise ConfigError(
             f"env.num_envs ({e.num_envs}) must not exceed td3.buffer_size ({t.buffer_size})"
         )
-    try:
-        cfg.env_config()
-    except ValueError as err:
-        raise ConfigError(str(err)) from None
+
+
+def validate(cfg: Config) -> Config:
+    for key, f in fields().items():
+        _check_field(key, f, get(cfg, key))
+    _check_rules(cfg)
+    return cfg
+
+
+def _section(name: str, cls, raw: dict) -> Any:
+    if not isinstance(raw, dict):
+        raise ConfigError(f"[{name}] must be a table, got {raw!r}")
+    hints = typing.get_type_hints(cls)
+    known = [f.name for f in dataclasses.fields(cls)]
+    out = {}
+    for key, value in raw.items():
+        if key not in hints:
+            raise ConfigError(f"unknown key {name}.{key} (allowed: {', '.join(known)})")
+        out[key] = _coerce(f"{name}.{key}", value, hints[key])
+    return cls(**out)
 
 
 def parse_override(text: str) -> tuple[str, str, Any]:
@@ -340,9 +359,7 @@ def from_dict(raw: dict, overrides: typing.Sequence[str] = ()) -> Config:
     sweep = raw.get("sweep", {})
     if not isinstance(sweep, dict):
         raise ConfigError("[sweep] must be a table")
-    cfg = Config(**sections, sweep=sweep)
-    _validate(cfg)
-    return cfg
+    return validate(Config(**sections, sweep=sweep))
 
 
 def as_raw(cfg: Config) -> dict:
@@ -351,6 +368,11 @@ def as_raw(cfg: Config) -> dict:
     return {
         n: {k: list(v) if isinstance(v, tuple) else v for k, v in s.items()} for n, s in raw.items()
     }
+
+
+def with_values(cfg: Config, settings: dict[str, Any]) -> Config:
+    """cfg with "section.key" = value settings applied and validated (cfg is not changed)."""
+    return from_dict(as_raw(cfg), [f"{k}={toml_value(v)}" for k, v in settings.items()])
 
 
 def load(path: str | Path, overrides: typing.Sequence[str] = ()) -> Config:
@@ -364,26 +386,26 @@ def load(path: str | Path, overrides: typing.Sequence[str] = ()) -> Config:
     return from_dict(raw, overrides)
 
 
-def _toml_value(v: Any) -> str:
+def toml_value(v: Any) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, int):
         return str(v)
     if isinstance(v, float):
-        return repr(v)
+        return ("inf" if v > 0 else "-inf") if math.isinf(v) else repr(v)
     if isinstance(v, str):
         return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
     if isinstance(v, list | tuple):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
     if isinstance(v, dict):
-        return "{ " + ", ".join(f"{_toml_key(k)} = {_toml_value(x)}" for k, x in v.items()) + " }"
+        return "{ " + ", ".join(f"{_toml_key(k)} = {toml_value(x)}" for k, x in v.items()) + " }"
     raise TypeError(f"cannot write {v!r} as TOML")
 
 
 def _toml_key(k: str) -> str:
     """A bare key where TOML allows one; quoted otherwise ("td3.lr" must not become a table)."""
     bare = k and all(c.isalnum() or c in "_-" for c in k)
-    return k if bare else _toml_value(k)
+    return k if bare else toml_value(k)
 
 
 def to_toml(cfg: Config) -> str:
@@ -393,11 +415,11 @@ def to_toml(cfg: Config) -> str:
         out.append(f"[{name}]")
         obj = getattr(cfg, name)
         for f in dataclasses.fields(obj):
-            out.append(f"{f.name} = {_toml_value(getattr(obj, f.name))}")
+            out.append(f"{f.name} = {toml_value(getattr(obj, f.name))}")
         out.append("")
     if cfg.sweep:
         out.append("[sweep]")
         for k, v in cfg.sweep.items():
-            out.append(f"{_toml_key(k)} = {_toml_value(v)}")
+            out.append(f"{_toml_key(k)} = {toml_value(v)}")
         out.append("")
     return "\n".join(out)

@@ -38,9 +38,9 @@ def main(argv=None) -> None:
             control_dt=dt,
             episode_steps=10_000,
         )
-        env = vic_env.LiftEnv.create(cfg)
-        p = vic_env.default_params(
-            cfg, law=dyn.LawParams(k_low=0.0, k_high=1200.0, xi=0.05), success_dist=0.0
+        env = vic_env.UR5Env.create(cfg)
+        p = vic_env.EnvParams(
+            law=dyn.LawParams(k_low=0.0, k_high=1200.0, xi=0.05), success_dist=0.0
         )
         t0 = time.perf_counter()
         s = jax.jit(env.reset)(jax.random.PRNGKey(0), p)

@@ -1,21 +1,31 @@
-"""Batched, functional UR5 approach and lift environments on MJX (SPEC section 3).
+"""The UR5 pick environment on MJX (SPEC section 3), gymnax-style: pure single-environment
+transitions, and a thin batched wrapper that adds the time limit and automatic resets.
 
 Owns: episode sampling (cube mass, cube position, start pose, goal), the per-control-step
 pipeline that turns MJX state into the control law's inputs and the law's output into actuator
-commands (inside the physics substep scan where the interface needs it), observations, the
-thesis reward with its bonuses, success / dropped / diverged termination kept apart from the
-time-limit truncation, per-step metrics, and automatic reset of finished environments.
+commands, observations, the thesis reward with its bonuses, success / dropped / diverged
+termination, and per-step metrics. This is the only module that reads MJX state for the law.
 
-`reset(key, params) -> EnvState` and `step(state, action, params) -> EnvState` work on a whole
-batch; both jit, and the batch is a leading axis of every array. `EnvConfig` is static (shapes,
-counts, names); `EnvParams` holds floats that may be traced, so a sweep can vmap over them.
+API (all pure, all jittable):
+- `UR5Env.reset_env(key, params) -> EnvState` and `UR5Env.step_env(state, action, params) ->
+  EnvState` act on ONE environment; `step_env` is the transition alone (physics, reward,
+  termination), with no time limit and no reset, so a library that owns those (Brax's
+  wrappers) can wrap it.
+- `Environment.reset` / `.step` / `.transition` act on a batch (a leading axis of every
+  array): `step` is `step_env` plus the time limit (a truncation, never a termination) and
+  the reset of finished environments; `transition` is a batched `step_env`.
+
+The task (approach or lift) and the interface (admittance or torque) are chosen once, when the
+environment is created, as two small strategy objects; `step_env` never tests their names.
+`EnvConfig` is static (shapes, counts, names); `EnvParams` holds floats and the controller
+index, all of which may be traced, so one program serves a sweep over them.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -24,6 +34,7 @@ from vicjax import dynamics as dyn
 from vicjax import kinematics, robot
 from vicjax._mjx import mjx
 
+TASKS = dyn.PHASES  # ("approach", "lift")
 OBS_MODES = ("thesis", "rich")
 GOAL_MODES = ("thesis", "random")
 WORKSPACE_LOW = (0.30, -0.22, 0.02)
@@ -35,60 +46,30 @@ LIFT_HEIGHT = 0.22  # m above the grasp point (thesis)
 # Approach start poses and random lift goals: the upper part of the workspace.
 UPPER_LOW = (0.35, -0.15, 0.20)
 UPPER_HIGH = (0.60, 0.15, 0.40)
-THESIS_CONTROL_DT = {"lift": 0.2, "approach": 0.5}
-THESIS_SUCCESS_DIST = {"approach": 0.025, "lift": 0.035}
-THESIS_AXIS_TOL = {"approach": 0.005, "lift": 0.01}
 MAX_JOINT_SPEED = 100.0  # rad/s; beyond it the simulation has diverged
+MASS_LIMIT = robot.MAX_CUBE_MASS  # kg; the gripper's friction margin is sized for 4 kg
 
 
 @dataclasses.dataclass(frozen=True)
 class EnvConfig:
-    """Static environment settings: changing one recompiles."""
+    """Static environment settings: changing one recompiles. Values are checked by the
+    config module before anything is built; `UR5Env.create` checks the two facts that
+    involve several fields (the control period in whole physics steps)."""
 
     phase: str = "lift"
-    controller: str = "vic"
     interface: str = "admittance"
     obs: str = "thesis"
     goal: str = "thesis"
     num_envs: int = 16
-    control_dt: float | None = None  # s; None: the thesis's 0.2 (lift) or 0.5 (approach)
+    control_dt: float = 0.2  # s; thesis: 0.2 (lift), 0.5 (approach)
     physics_dt: float = 0.002  # s
     episode_steps: int = 50
     ik_iters: int = 8  # DLS iterations per control step (admittance interface)
     reset_ik_iters: int = 30  # from q_home to an episode's start pose
 
-    def __post_init__(self):
-        _one_of("env.phase", self.phase, dyn.PHASES)
-        _one_of("env.controller", self.controller, dyn.CONTROLLERS)
-        _one_of("env.interface", self.interface, robot.INTERFACES)
-        _one_of("env.obs", self.obs, OBS_MODES)
-        _one_of("env.goal", self.goal, GOAL_MODES)
-        for name in ("num_envs", "episode_steps", "ik_iters", "reset_ik_iters"):
-            v = getattr(self, name)
-            if not isinstance(v, int) or isinstance(v, bool) or v < 1:
-                raise ValueError(f"env.{name} must be an integer >= 1, got {v!r}")
-        if not (isinstance(self.physics_dt, float | int) and 1e-4 <= self.physics_dt <= 0.02):
-            raise ValueError(
-                f"env.physics_dt must lie in [0.0001, 0.02] s, got {self.physics_dt!r}"
-            )
-        dt = self.period
-        if not 0 < dt <= 2.0:
-            raise ValueError(f"env.control_dt must lie in (0, 2] s, got {dt!r}")
-        ratio = dt / self.physics_dt
-        if abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio) or round(ratio) < 1:
-            raise ValueError(
-                f"env.control_dt ({dt} s) must be a whole number of physics steps of "
-                f"env.physics_dt ({self.physics_dt} s); {ratio:.6g} is not an integer"
-            )
-
-    @property
-    def period(self) -> float:
-        """The control period in seconds (the thesis's when control_dt is unset)."""
-        return THESIS_CONTROL_DT[self.phase] if self.control_dt is None else self.control_dt
-
     @property
     def substeps(self) -> int:
-        return int(round(self.period / self.physics_dt))
+        return int(round(self.control_dt / self.physics_dt))
 
     @property
     def obs_dim(self) -> int:
@@ -99,8 +80,37 @@ class EnvConfig:
         return 3
 
 
+def check_config(cfg: EnvConfig) -> None:
+    """The rules that tie several fields together (each field's own range and choices are
+    declared with it, in `vicjax.config`). ValueError naming the field."""
+    for field, value, allowed in (
+        ("env.phase", cfg.phase, TASKS),
+        ("env.interface", cfg.interface, robot.INTERFACES),
+        ("env.obs", cfg.obs, OBS_MODES),
+        ("env.goal", cfg.goal, GOAL_MODES),
+    ):
+        if value not in allowed:
+            raise ValueError(f"{field} must be one of {list(allowed)}, got {value!r}")
+    ratio = cfg.control_dt / cfg.physics_dt
+    if abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio) or round(ratio) < 1:
+        raise ValueError(
+            f"env.control_dt ({cfg.control_dt} s) must be a whole number of physics steps of "
+            f"env.physics_dt ({cfg.physics_dt} s); {ratio:.6g} is not an integer"
+        )
+
+
+def check_mass_range(lo: float, hi: float) -> None:
+    """The one validator of a cube-mass range (ValueError naming env.mass_range)."""
+    if not (math.isfinite(lo + hi) and 0.0 < lo <= hi <= MASS_LIMIT):
+        raise ValueError(
+            f"env.mass_range must satisfy 0 < low <= high <= {MASS_LIMIT:g} kg, "
+            f"got [{lo:g}, {hi:g}]"
+        )
+
+
 class EnvParams(NamedTuple):
-    """Floats of the environment; every leaf may be traced (vmapped in a sweep)."""
+    """Floats of the environment and the controller's index; every leaf may be traced (a
+    sweep vmaps over them), so vic, fixed and pd share one compiled program."""
 
     law: dyn.LawParams = dyn.LawParams()
     mass_low: float = 1.0  # kg
@@ -111,145 +121,269 @@ class EnvParams(NamedTuple):
     success_bonus: float = 2000.0
     axis_bonus: float = 200.0
     drop_dist: float = 0.03  # m; cube centre farther than this from the TCP: dropped
-    # None: EnvConfig.controller, fixed at compile time. An int32 index into
-    # dynamics.CONTROLLERS: the controller is traced, so one program serves vic, fixed and pd
-    # (a sweep vmaps over it).
-    controller: jax.Array | None = None
-
-
-def default_params(cfg: EnvConfig, **overrides) -> EnvParams:
-    """The thesis's parameters for cfg's phase (success radius, axis tolerance)."""
-    p = EnvParams(success_dist=THESIS_SUCCESS_DIST[cfg.phase], axis_tol=THESIS_AXIS_TOL[cfg.phase])
-    return p._replace(**overrides)
-
-
-def check_params(params: EnvParams) -> None:
-    """Host-side validation of concrete parameters (skipped for traced leaves)."""
-    try:
-        lo, hi = float(params.mass_low), float(params.mass_high)
-    except (TypeError, jax.errors.ConcretizationTypeError):
-        return
-    if not (0.0 < lo <= hi <= robot.MAX_CUBE_MASS) or not math.isfinite(lo + hi):
-        raise ValueError(
-            f"env.mass_range must satisfy 0 < low <= high <= {robot.MAX_CUBE_MASS:g} kg, "
-            f"got [{lo:g}, {hi:g}]"
-        )
+    controller: Any = 0  # int32 index into dynamics.CONTROLLERS (traced)
+    # The thesis ends an episode when the TCP first comes within success_dist (its success:
+    # "passed within d_t"). With end_on_success off the episode runs to its time limit and
+    # the stricter "held" success can tell a hold from a pass-through.
+    end_on_success: Any = True
+    hold_steps: Any = 5  # held: within success_dist at the last step and the hold_steps before
 
 
 class StepMetrics(NamedTuple):
-    success: jax.Array  # (B,) bool
-    dist: jax.Array  # (B, 3) |x_d - p| per axis, m
-    dropped: jax.Array  # (B,) bool
-    diverged: jax.Array  # (B,) bool
-    mass: jax.Array  # (B,) kg, the episode's cube mass
-    done: jax.Array  # (B,) bool: terminated or truncated at this step
-    episode_return: jax.Array  # (B,) the finished episode's return (valid where done)
-    episode_length: jax.Array  # (B,) its length in steps (valid where done)
+    success: jax.Array  # bool: the thesis's success, within success_dist at some step so far
+    dist: jax.Array  # (3,) |x_d - p| per axis, m
+    dropped: jax.Array  # bool
+    diverged: jax.Array  # bool
+    mass: jax.Array  # kg, the episode's cube mass
+    done: jax.Array  # bool: terminated or truncated at this step
+    episode_return: jax.Array  # the episode's return up to and including this step
+    episode_length: jax.Array  # its length in steps so far
+    # "held": within success_dist now and for the last hold_steps steps (read it at the end)
+    held: jax.Array = False
+    overshoot: jax.Array = 0.0  # m, farthest the TCP went past the goal along start -> goal
+    settle_steps: jax.Array = 0  # steps before the current run within success_dist began
 
 
 class EnvState(NamedTuple):
-    data: mjx.Data  # batched MJX data; qpos, qvel, ctrl current (derived stages may be stale)
-    key: jax.Array  # (B, 2) per-environment PRNG keys
-    mass: jax.Array  # (B,) cube mass (never observed)
-    goal: jax.Array  # (B, 3)
-    prev_action: jax.Array  # (B, 3)
-    t: jax.Array  # (B,) int32 steps taken in the current episode
-    ret: jax.Array  # (B,) return so far of the current episode
-    obs: jax.Array  # (B, obs_dim) observation of the current state (after any reset)
-    reward: jax.Array  # (B,) reward of the last step
-    terminated: jax.Array  # (B,) bool: success, dropped or diverged (no bootstrap)
-    truncated: jax.Array  # (B,) bool: time limit (bootstrap through it)
-    final_obs: jax.Array  # (B, obs_dim) observation the last step reached, before a reset
+    """One environment (or a batch along a leading axis of every leaf)."""
+
+    data: mjx.Data  # MJX data; qpos, qvel, ctrl current (derived stages may be stale)
+    key: jax.Array  # PRNG key for the next reset
+    mass: jax.Array  # cube mass (never observed)
+    goal: jax.Array  # (3,)
+    prev_action: jax.Array  # (3,)
+    t: jax.Array  # int32 steps taken in the current episode
+    ret: jax.Array  # return so far of the current episode
+    obs: jax.Array  # (obs_dim,) observation of the current state (after any reset)
+    reward: jax.Array  # reward of the last step
+    terminated: jax.Array  # bool: success, dropped or diverged (no bootstrap)
+    truncated: jax.Array  # bool: time limit (bootstrap through it)
+    final_obs: jax.Array  # observation the last step reached, before any reset
     metrics: StepMetrics
+    # episode accumulators (metrics only report them: after a reset, metrics still describe
+    # the step that ended the last episode, these already belong to the new one)
+    reached: jax.Array = False  # within success_dist at some step of this episode
+    streak: jax.Array = 0  # int32 consecutive steps within success_dist, up to now
+    overshoot: jax.Array = 0.0  # m, farthest past the goal along `heading` so far
+    heading: jax.Array = 0.0  # (3,) unit vector from the start TCP position to the goal
+
+
+class Frame(NamedTuple):
+    """What a rollout records of one environment at one step (for plots and videos)."""
+
+    pos: jax.Array  # (3,) TCP position, m
+    dist: jax.Array  # (3,) |x_d - p| per axis, m
+    stiffness: jax.Array  # (3,) translational stiffness the action chose, N/m
+    qpos: jax.Array  # (nq,) the whole scene's joint positions (to replay and render)
+
+
+class Environment:
+    """The batched wrapper of any environment with single-environment `reset_env` and
+    `step_env`, a `cfg` with `num_envs` and `episode_steps`, and states with the fields of
+    `EnvState` that it reads (key, t, obs, terminated, metrics). Time limit and auto-reset
+    live here only."""
+
+    def reset(self, key: jax.Array, params) -> Any:
+        keys = jax.random.split(key, self.cfg.num_envs)
+        return jax.vmap(self.reset_env, in_axes=(0, None))(keys, params)
+
+    def step(self, state, action: jax.Array, params):
+        """step_env, then the time limit (truncated at episode_steps unless terminated), then
+        finished environments start their next episode; reward, terminated, truncated,
+        final_obs and metrics still describe the step just taken."""
+        self._check_action(action)
+        return jax.vmap(self._step_and_reset, in_axes=(0, 0, None))(state, action, params)
+
+    def transition(self, state, action: jax.Array, params):
+        """Batched step_env: no time limit, no reset (evaluation rollouts freeze finished
+        environments themselves)."""
+        self._check_action(action)
+        return jax.vmap(self.step_env, in_axes=(0, 0, None))(state, action, params)
+
+    def _check_action(self, action):
+        want = (self.cfg.num_envs, self.cfg.act_dim)
+        if action.shape != want:
+            raise ValueError(f"action must have shape {want}, got {action.shape}")
+
+    def _step_and_reset(self, state, action, params):
+        key, k_reset = jax.random.split(state.key)
+        s = self.step_env(state._replace(key=key), action, params)
+        truncated = (s.t >= self.cfg.episode_steps) & ~s.terminated
+        done = s.terminated | truncated
+        fresh = self.reset_env(k_reset, params)
+        nxt = jax.tree.map(lambda a, b: jnp.where(done, a, b), fresh, s)
+        return nxt._replace(
+            reward=s.reward,
+            terminated=s.terminated,
+            truncated=truncated,
+            final_obs=s.obs,
+            metrics=s.metrics._replace(done=done),
+        )
+
+
+# ---- tasks: what an episode is ---------------------------------------------------------------
+class Start(NamedTuple):
+    qpos: jax.Array
+    q_arm: jax.Array  # (6,) the arm's joint angles in qpos
+    goal: jax.Array  # (3,)
+    finger_ctrl: jax.Array  # the finger servos' target (0: closed, squeezing)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
-class LiftEnv:
-    """The environment for one static configuration. Its methods are pure functions."""
+class LiftTask:
+    """The cube starts grasped on the table; the goal is above it (thesis-fixed or random)."""
+
+    goal_mode: str
+
+    def start(self, env: UR5Env, keys, cube, dtype) -> Start:
+        q, qpos = env._grasped(cube)
+        # the grasp reached by IK, not the sampled point, is where the cube really sits
+        cube = qpos[env.robot.cube_qpos[:3]]
+        if self.goal_mode == "thesis":
+            goal = jnp.array([*THESIS_LIFT_GOAL_XY, 0.0], dtype).at[2].set(cube[2] + LIFT_HEIGHT)
+        else:
+            goal = _uniform(keys.goal, UPPER_LOW, UPPER_HIGH, dtype)
+        return Start(qpos, q, goal, jnp.zeros((), dtype))
+
+    def dropped(self, env: UR5Env, d: mjx.Data, tcp, params: EnvParams):
+        off = jnp.linalg.norm(d.qpos[env.robot.cube_qpos[:3]] - tcp)
+        return ~(off <= params.drop_dist)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class ApproachTask:
+    """The open gripper starts above the table; the goal is the cube's grasp point."""
+
+    def start(self, env: UR5Env, keys, cube, dtype) -> Start:
+        r = env.robot
+        start = _uniform(keys.start, UPPER_LOW, UPPER_HIGH, dtype)
+        q_home = jnp.asarray(kinematics.Q_HOME, dtype)
+        q = dyn.ik_dls(
+            kinematics.tcp_kinematics, q_home, start, env.grasp_rotation(dtype),
+            env.cfg.reset_ik_iters,
+        )  # fmt: skip
+        qpos = jnp.asarray(r.mj_model.qpos0, dtype).at[r.arm_qpos].set(q)
+        qpos = qpos.at[r.finger_qpos].set(r.finger_open)
+        qpos = qpos.at[r.cube_qpos].set(jnp.concatenate([cube, jnp.array([1.0, 0, 0, 0], dtype)]))
+        return Start(qpos, q, cube, jnp.asarray(r.finger_open, dtype))
+
+    def dropped(self, env: UR5Env, d: mjx.Data, tcp, params: EnvParams):
+        return jnp.zeros((), bool)
+
+
+# ---- interfaces: how the law's output reaches the arm -----------------------------------------
+@dataclasses.dataclass(frozen=True, eq=False)
+class AdmittanceInterface:
+    """The thesis's position-controlled UR5: W -> admittance -> position command -> DLS IK ->
+    joint servos tracking the target over the control period (SPEC section 2)."""
+
+    def arm_ctrl(self, q_arm):
+        return q_arm  # the servos hold the start pose
+
+    def control(self, env: UR5Env, m, d, goal, mass, action, params: EnvParams) -> mjx.Data:
+        cfg, r, law = env.cfg, env.robot, params.law
+        s, err, xdot = env.law_inputs(m, robot.refresh_arm(m, d), goal)
+        ts = dyn.task_space(s.jac, s.mass, s.bias, s.grav, s.jdot_qdot, law.singular_damping)
+        p_c = dyn.admittance_position(
+            params.controller, cfg.phase, action, err, xdot, ts, s.pos, mass, cfg.control_dt,
+            jnp.asarray(WORKSPACE_LOW), jnp.asarray(WORKSPACE_HIGH), law,
+        )  # fmt: skip
+        q_c = dyn.ik_dls(
+            kinematics.tcp_kinematics, s.q, p_c, env.grasp_rotation(s.q.dtype), cfg.ik_iters
+        )
+        # Streamed like a real UR5 servo command: the target moves linearly from q to q_c
+        # over the period instead of jumping, so a 0.2 m step does not jerk the cube loose.
+        q0 = d.qpos[r.arm_qpos]
+
+        def sub(i, x):
+            frac = (i + 1).astype(q0.dtype) / cfg.substeps
+            return mjx.step(m, x.replace(ctrl=x.ctrl.at[r.arm_act].set(q0 + frac * (q_c - q0))))
+
+        return jax.lax.fori_loop(0, cfg.substeps, sub, d)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class TorqueInterface:
+    """tau = J^T W at every physics step, clipped to the torque limits; the cube's weight acts
+    through the physics alone (SPEC section 2)."""
+
+    def arm_ctrl(self, q_arm):
+        return jnp.zeros_like(q_arm)
+
+    def control(self, env: UR5Env, m, d, goal, mass, action, params: EnvParams) -> mjx.Data:
+        r, law = env.robot, params.law
+        limit = jnp.asarray(r.torque_limit, d.qpos.dtype)
+
+        def torque(dd):
+            s, err, xdot = env.law_inputs(m, dd, goal)
+            ts = dyn.task_space(s.jac, s.mass, s.bias, s.grav, s.jdot_qdot, law.singular_damping)
+            tau = dyn.torque_command(params.controller, action, err, xdot, ts, s.jac, limit, law)
+            return dd.ctrl.at[r.arm_act].set(tau)
+
+        return jax.lax.fori_loop(
+            0, env.cfg.substeps, lambda _, x: robot.controlled_step(m, x, torque), d
+        )
+
+
+class _Keys(NamedTuple):
+    mass: jax.Array
+    cube: jax.Array
+    start: jax.Array
+    goal: jax.Array
+    next: jax.Array
+
+
+def _uniform(key, lo, hi, dtype):
+    return jax.random.uniform(
+        key, (len(lo),), dtype, minval=jnp.asarray(lo, dtype), maxval=jnp.asarray(hi, dtype)
+    )
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class UR5Env(Environment):
+    """The UR5 approach / lift environment for one static configuration."""
 
     cfg: EnvConfig
     robot: robot.Robot
+    task: LiftTask | ApproachTask
+    interface: AdmittanceInterface | TorqueInterface
 
-    # ---- construction -------------------------------------------------------------------
     @classmethod
-    def create(cls, cfg: EnvConfig) -> LiftEnv:
-        return cls(cfg=cfg, robot=robot.load(cfg.interface, timestep=cfg.physics_dt))
+    def create(cls, cfg: EnvConfig) -> UR5Env:
+        check_config(cfg)
+        task = LiftTask(cfg.goal) if cfg.phase == "lift" else ApproachTask()
+        iface = AdmittanceInterface() if cfg.interface == "admittance" else TorqueInterface()
+        rob = robot.load(cfg.interface, timestep=cfg.physics_dt)
+        return cls(cfg=cfg, robot=rob, task=task, interface=iface)
 
-    # ---- public batched API -------------------------------------------------------------
-    def reset(self, key: jax.Array, params: EnvParams) -> EnvState:
-        keys = jax.random.split(key, self.cfg.num_envs)
-        return jax.vmap(self._reset_one, in_axes=(0, None))(keys, params)
-
-    def step(self, state: EnvState, action: jax.Array, params: EnvParams) -> EnvState:
-        if action.shape != (self.cfg.num_envs, self.cfg.act_dim):
-            raise ValueError(
-                f"action must have shape ({self.cfg.num_envs}, {self.cfg.act_dim}), "
-                f"got {action.shape}"
-            )
-        return jax.vmap(self._step_one, in_axes=(0, 0, None))(state, action, params)
-
-    # ---- one environment ----------------------------------------------------------------
-    def _model(self, mass) -> mjx.Model:
-        return robot.with_cube_mass(self.robot, self.robot.model, mass)
-
-    def _grasp_rotation(self, dtype):
-        return kinematics.tcp_pose(jnp.asarray(kinematics.Q_HOME, dtype))[1]
-
-    def _reset_one(self, key, params: EnvParams) -> EnvState:
-        cfg, r = self.cfg, self.robot
+    # ---- the single-environment core ------------------------------------------------------
+    def reset_env(self, key: jax.Array, params: EnvParams) -> EnvState:
+        r = self.robot
         dtype = r.model.body_mass.dtype
-        k_mass, k_cube, k_start, k_goal, k_next = jax.random.split(key, 5)
+        keys = _Keys(*jax.random.split(key, 5))
         mass = jax.random.uniform(
-            k_mass, (), dtype, minval=params.mass_low, maxval=params.mass_high
+            keys.mass, (), dtype, minval=params.mass_low, maxval=params.mass_high
         )
-        cube_xy = jax.random.uniform(
-            k_cube,
-            (2,),
-            dtype,
-            minval=jnp.asarray(CUBE_SPAWN_LOW),
-            maxval=jnp.asarray(CUBE_SPAWN_HIGH),
-        )
+        cube_xy = _uniform(keys.cube, CUBE_SPAWN_LOW, CUBE_SPAWN_HIGH, dtype)
         cube = jnp.concatenate([cube_xy, jnp.full((1,), r.cube_half, dtype)])
-        upper_lo, upper_hi = jnp.asarray(UPPER_LOW, dtype), jnp.asarray(UPPER_HIGH, dtype)
-        q_home = jnp.asarray(kinematics.Q_HOME, dtype)
-        r_grasp = self._grasp_rotation(dtype)
-        m = self._model(mass)
-        qpos0 = jnp.asarray(r.mj_model.qpos0, dtype)
-        ctrl = jnp.zeros((m.nu,), dtype)
-        if cfg.phase == "lift":
-            q, qpos = self._grasped(cube)
-            # the grasp reached by IK, not the sampled point, is where the cube really sits
-            cube = qpos[r.cube_qpos[:3]]
-            if cfg.goal == "thesis":
-                goal = jnp.array([*THESIS_LIFT_GOAL_XY, 0.0], dtype) + jnp.array(
-                    [0.0, 0.0, 1.0], dtype
-                ) * (cube[2] + LIFT_HEIGHT)
-            else:
-                goal = jax.random.uniform(k_goal, (3,), dtype, minval=upper_lo, maxval=upper_hi)
-            ctrl = ctrl.at[r.finger_act].set(0.0)  # closed: the servos squeeze at their limit
-        else:
-            start = jax.random.uniform(k_start, (3,), dtype, minval=upper_lo, maxval=upper_hi)
-            q = dyn.ik_dls(kinematics.tcp_kinematics, q_home, start, r_grasp, cfg.reset_ik_iters)
-            qpos = qpos0.at[r.arm_qpos].set(q).at[r.finger_qpos].set(r.finger_open)
-            qpos = qpos.at[r.cube_qpos].set(
-                jnp.concatenate([cube, jnp.array([1.0, 0.0, 0.0, 0.0], dtype)])
-            )
-            goal = cube
-            ctrl = ctrl.at[r.finger_act].set(r.finger_open)
-        if cfg.interface == "admittance":
-            ctrl = ctrl.at[r.arm_act].set(q)
-        d = mjx.make_data(m).replace(qpos=qpos, ctrl=ctrl)
+        st = self.task.start(self, keys, cube, dtype)
+        m = self.model(mass)
+        ctrl = jnp.zeros((m.nu,), dtype).at[r.finger_act].set(st.finger_ctrl)
+        ctrl = ctrl.at[r.arm_act].set(self.interface.arm_ctrl(st.q_arm))
+        d = mjx.make_data(m).replace(qpos=st.qpos, ctrl=ctrl)
         zeros3 = jnp.zeros((3,), dtype)
-        obs = self._observe(d, goal, zeros3, jnp.zeros((), jnp.int32))
-        false = jnp.zeros((), bool)
-        zero = jnp.zeros((), dtype)
+        t0 = jnp.zeros((), jnp.int32)
+        obs = self.observe(d, st.goal, zeros3, t0)
+        false, zero = jnp.zeros((), bool), jnp.zeros((), dtype)
+        to_goal = st.goal - kinematics.tcp_pose(st.q_arm)[0]
+        heading = to_goal / jnp.maximum(jnp.linalg.norm(to_goal), 1e-6)
         return EnvState(
             data=d,
-            key=k_next,
+            key=keys.next,
             mass=mass,
-            goal=goal,
+            goal=st.goal,
             prev_action=zeros3,
-            t=jnp.zeros((), jnp.int32),
+            t=t0,
             ret=zero,
             obs=obs,
             reward=zero,
@@ -258,15 +392,84 @@ class LiftEnv:
             final_obs=obs,
             metrics=StepMetrics(
                 success=false,
-                dist=jnp.abs(goal - kinematics.tcp_pose(q)[0]),
+                dist=jnp.abs(st.goal - kinematics.tcp_pose(st.q_arm)[0]),
                 dropped=false,
                 diverged=false,
                 mass=mass,
                 done=false,
                 episode_return=zero,
-                episode_length=jnp.zeros((), jnp.int32),
+                episode_length=t0,
+                held=false,
+                overshoot=zero,
+                settle_steps=t0,
             ),
+            reached=false,
+            streak=t0,
+            overshoot=zero,
+            heading=heading,
         )
+
+    def step_env(self, state: EnvState, action: jax.Array, params: EnvParams) -> EnvState:
+        """One control period of one environment: the law, the physics substeps, reward and
+        termination. No time limit and no reset (see `Environment.step`)."""
+        r = self.robot
+        action = jnp.clip(action, -1.0, 1.0)
+        m = self.model(state.mass)
+        d = self.interface.control(self, m, state.data, state.goal, state.mass, action, params)
+
+        diverged = ~(jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel)))
+        diverged |= jnp.any(jnp.abs(d.qvel[r.arm_dof]) > MAX_JOINT_SPEED)
+        p, _ = self.tcp(d)
+        diff = state.goal - p
+        dist = jnp.linalg.norm(diff)
+        dropped = ~diverged & self.task.dropped(self, d, p, params)
+        near = (dist <= params.success_dist) & ~dropped & ~diverged
+        arrived = near & ~state.reached  # the first entry: the thesis's bonus, once
+        reward = jnp.where(diverged, 0.0, thesis_reward(diff, arrived, params))
+        terminated = (arrived & params.end_on_success) | dropped | diverged
+        t = state.t + 1
+        ret = state.ret + reward
+        streak = jnp.where(near, state.streak + 1, 0)
+        past = jnp.where(diverged, 0.0, jnp.maximum(jnp.dot(-diff, state.heading), 0.0))
+        reached = state.reached | near
+        overshoot = jnp.maximum(state.overshoot, past)
+        # no NaN leaves the environment: a diverged state is reported, then reset by `step`
+        obs = jnp.where(diverged, 0.0, self.observe(d, state.goal, action, t))
+        return state._replace(
+            data=d,
+            prev_action=action,
+            t=t,
+            ret=ret,
+            obs=obs,
+            reward=reward,
+            terminated=terminated,
+            truncated=jnp.zeros((), bool),
+            final_obs=obs,
+            metrics=StepMetrics(
+                success=reached,
+                dist=jnp.where(diverged, 0.0, jnp.abs(diff)),
+                dropped=dropped,
+                diverged=diverged,
+                mass=state.mass,
+                done=terminated,
+                episode_return=ret,
+                episode_length=t,
+                held=streak >= params.hold_steps,
+                overshoot=overshoot,
+                settle_steps=t - streak,
+            ),
+            reached=reached,
+            streak=streak,
+            overshoot=overshoot,
+        )
+
+    # ---- helpers ----------------------------------------------------------------------------
+    def model(self, mass) -> mjx.Model:
+        return robot.with_cube_mass(self.robot, self.robot.model, mass)
+
+    @staticmethod
+    def grasp_rotation(dtype):
+        return kinematics.tcp_pose(jnp.asarray(kinematics.Q_HOME, dtype))[1]
 
     def _grasped(self, point):
         """(q, qpos): the arm by IK from q_home with its TCP at `point` in the grasp
@@ -274,32 +477,27 @@ class LiftEnv:
         dtype = self.robot.model.body_mass.dtype
         q_home = jnp.asarray(kinematics.Q_HOME, dtype)
         q = dyn.ik_dls(
-            kinematics.tcp_kinematics,
-            q_home,
-            point,
-            self._grasp_rotation(dtype),
+            kinematics.tcp_kinematics, q_home, point, self.grasp_rotation(dtype),
             self.cfg.reset_ik_iters,
-        )
+        )  # fmt: skip
         return q, robot.grasp_qpos(self.robot, q)
 
     def grasp_at(self, state: EnvState, points) -> EnvState:
-        """`state` with every environment's cube grasped at rest at `points` (B, 3), the fingers
-        squeezing; goals, masses and counters unchanged. For tests, demos and scripted
-        hand-overs (a scripted grasp between an approach and a lift policy)."""
+        """`state` (a batch) with every environment's cube grasped at rest at `points` (B, 3),
+        the fingers squeezing; goals, masses and counters unchanged. For tests, demos and
+        scripted hand-overs (a scripted grasp between an approach and a lift policy)."""
         r = self.robot
 
         def one(d, point, goal, t, prev):
             q, qpos = self._grasped(point)
-            ctrl = d.ctrl.at[r.finger_act].set(0.0)
-            if self.cfg.interface == "admittance":
-                ctrl = ctrl.at[r.arm_act].set(q)
+            ctrl = d.ctrl.at[r.finger_act].set(0.0).at[r.arm_act].set(self.interface.arm_ctrl(q))
             d = d.replace(qpos=qpos, qvel=jnp.zeros_like(d.qvel), ctrl=ctrl)
-            return d, self._observe(d, goal, prev, t)
+            return d, self.observe(d, goal, prev, t)
 
         data, obs = jax.vmap(one)(state.data, points, state.goal, state.t, state.prev_action)
         return state._replace(data=data, obs=obs, final_obs=obs)
 
-    def _tcp(self, d: mjx.Data):
+    def tcp(self, d: mjx.Data):
         """TCP position and velocity from qpos, qvel through the law's DH kinematics (equal to
         MJX's site by test), so no forward pass is needed to observe."""
         p, _, jac = kinematics.tcp_kinematics(d.qpos[self.robot.arm_qpos])
@@ -311,7 +509,7 @@ class LiftEnv:
         lo, hi = jnp.asarray(WORKSPACE_LOW), jnp.asarray(WORKSPACE_HIGH)
         return lo + (obs[..., :3] + 1.0) * (hi - lo) / 2.0
 
-    def _observe(self, d: mjx.Data, goal, prev_action, t):
+    def observe(self, d: mjx.Data, goal, prev_action, t):
         """thesis: [p, x_d] scaled over the workspace to [-1, 1]; rich adds pdot (m/s), the
         previous action and the elapsed fraction of the episode."""
         lo, hi = jnp.asarray(WORKSPACE_LOW), jnp.asarray(WORKSPACE_HIGH)
@@ -319,127 +517,37 @@ class LiftEnv:
         def scale(x):
             return 2.0 * (x - lo) / (hi - lo) - 1.0
 
-        p, pdot = self._tcp(d)
+        p, pdot = self.tcp(d)
         parts = [scale(p), scale(goal)]
         if self.cfg.obs == "rich":
             frac = t.astype(p.dtype) / self.cfg.episode_steps
             parts += [pdot, prev_action, frac[None]]
         return jnp.concatenate(parts)
 
-    def _law_inputs(self, m, d, goal):
+    def frames(self, state: EnvState, action, params: EnvParams) -> Frame:
+        """A batch's Frame: where each environment is after `action` was applied."""
+
+        def one(s, a):
+            k = dyn.impedance(params.controller, jnp.clip(a, -1.0, 1.0), params.law).k[:3]
+            return Frame(self.obs_position(s.obs), s.metrics.dist, k, s.data.qpos)
+
+        return jax.vmap(one)(state, action)
+
+    def law_inputs(self, m, d, goal):
+        """(ArmState, x_d - x with the orientation error, xdot = J qdot) from current data."""
         s = robot.arm_state(self.robot, m, d)
-        r_grasp = self._grasp_rotation(s.pos.dtype)
+        r_grasp = self.grasp_rotation(s.pos.dtype)
         err = jnp.concatenate([goal - s.pos, kinematics.orientation_error(s.rot, r_grasp)])
-        xdot = s.jac @ s.qdot
-        return s, err, xdot
-
-    def _control(self, m, d, goal, mass, action, params: EnvParams) -> mjx.Data:
-        """One control period: the law, then cfg.substeps physics steps."""
-        cfg, r = self.cfg, self.robot
-        law = params.law
-        controller = cfg.controller if params.controller is None else params.controller
-        if cfg.interface == "admittance":
-            s, err, xdot = self._law_inputs(m, robot.refresh_arm(m, d), goal)
-            ts = dyn.task_space(s.jac, s.mass, s.bias, s.grav, s.jdot_qdot, law.singular_damping)
-            p_c = dyn.admittance_position(
-                controller,
-                cfg.phase,
-                action,
-                err,
-                xdot,
-                ts,
-                s.pos,
-                mass,
-                cfg.period,
-                jnp.asarray(WORKSPACE_LOW),
-                jnp.asarray(WORKSPACE_HIGH),
-                law,
-            )
-            q_c = dyn.ik_dls(
-                kinematics.tcp_kinematics, s.q, p_c, self._grasp_rotation(s.q.dtype), cfg.ik_iters
-            )
-            # Streamed like a real UR5 servo command: the target moves linearly from q to q_c
-            # over the period instead of jumping, so a 0.2 m step does not jerk the cube loose.
-            q0 = d.qpos[r.arm_qpos]
-
-            def sub(i, x):
-                frac = (i + 1).astype(q0.dtype) / cfg.substeps
-                return mjx.step(m, x.replace(ctrl=x.ctrl.at[r.arm_act].set(q0 + frac * (q_c - q0))))
-
-            return jax.lax.fori_loop(0, cfg.substeps, sub, d)
-
-        limit = jnp.asarray(r.torque_limit, d.qpos.dtype)
-
-        def torque(dd):
-            s, err, xdot = self._law_inputs(m, dd, goal)
-            ts = dyn.task_space(s.jac, s.mass, s.bias, s.grav, s.jdot_qdot, law.singular_damping)
-            tau = dyn.torque_command(controller, action, err, xdot, ts, s.jac, limit, law)
-            return dd.ctrl.at[r.arm_act].set(tau)
-
-        return jax.lax.fori_loop(
-            0, cfg.substeps, lambda _, x: robot.controlled_step(m, x, torque), d
-        )
-
-    def _step_one(self, state: EnvState, action, params: EnvParams) -> EnvState:
-        cfg, r = self.cfg, self.robot
-        key, k_reset = jax.random.split(state.key)
-        action = jnp.clip(action, -1.0, 1.0)
-        m = self._model(state.mass)
-        d = self._control(m, state.data, state.goal, state.mass, action, params)
-
-        diverged = ~(jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel)))
-        diverged |= jnp.any(jnp.abs(d.qvel[r.arm_dof]) > MAX_JOINT_SPEED)
-        p, _ = self._tcp(d)
-        diff = state.goal - p
-        dist = jnp.linalg.norm(diff)
-        if cfg.phase == "lift":
-            off = jnp.linalg.norm(d.qpos[r.cube_qpos[:3]] - p)
-            dropped = ~diverged & ~(off <= params.drop_dist)
-        else:
-            dropped = jnp.zeros((), bool)
-        success = (dist <= params.success_dist) & ~dropped & ~diverged
-        reward = jnp.where(diverged, 0.0, thesis_reward(diff, success, params))
-        terminated = success | dropped | diverged
-        t = state.t + 1
-        truncated = (t >= cfg.episode_steps) & ~terminated
-        done = terminated | truncated
-        ret = state.ret + reward
-        obs = self._observe(d, state.goal, action, t)
-        obs = jnp.where(diverged, jnp.zeros_like(obs), obs)
-        dist_axes = jnp.where(diverged, jnp.zeros(3, p.dtype), jnp.abs(diff))
-
-        stepped = state._replace(data=d, key=key, prev_action=action, t=t, ret=ret, obs=obs)
-        fresh = self._reset_one(k_reset, params)
-        nxt = jax.tree.map(lambda a, b: jnp.where(done, a, b), fresh, stepped)
-        return nxt._replace(
-            reward=reward,
-            terminated=terminated,
-            truncated=truncated,
-            final_obs=obs,
-            metrics=StepMetrics(
-                success=success,
-                dist=dist_axes,
-                dropped=dropped,
-                diverged=diverged,
-                mass=state.mass,
-                done=done,
-                episode_return=ret,
-                episode_length=t,
-            ),
-        )
+        return s, err, s.jac @ s.qdot
 
 
 def thesis_reward(diff, success, params: EnvParams):
-    """Thesis section 3.3 / 4.2: -100 |x_d - p| every step; on success +2000, and +200 for
-    each of x and y within the axis tolerance. diff = x_d - p (3,)."""
+    """Thesis section 3.3 / 4.2: -100 |x_d - p| every step; on success (the first arrival
+    within success_dist) +2000, and +200 for each of x and y within the axis tolerance.
+    diff = x_d - p (3,)."""
     bonus = (
         params.success_bonus
         + params.axis_bonus * (jnp.abs(diff[0]) < params.axis_tol)
         + params.axis_bonus * (jnp.abs(diff[1]) < params.axis_tol)
     )
     return -params.dist_scale * jnp.linalg.norm(diff) + jnp.where(success, bonus, 0.0)
-
-
-def _one_of(field: str, value, allowed) -> None:
-    if value not in allowed:
-        raise ValueError(f"{field} must be one of {list(allowed)}, got {value!r}")

@@ -29,49 +29,28 @@ import jax.numpy as jnp
 
 from vicjax import checkpoint as ckpt
 from vicjax import config as vcfg
+from vicjax import runner
 from vicjax.td3 import td3_act
-from vicjax.trainer import Hyper, Trainer, make_trainer, mass_bins
-
-BIN_NAMES = ("1_2kg", "2_3kg", "3_4kg")
+from vicjax.trainer import BIN_NAMES, Hyper, Trainer, first_episodes, make_trainer, mass_bins
 
 
 class Policy(NamedTuple):
-    trainer: Trainer  # the run's config with `num_envs` environments side by side
+    trainer: Trainer  # the run's spec with `num_envs` environments side by side
     actor: Any  # the checkpoint's actor parameters
     hyper: Hyper
     iteration: int
 
 
 def load_policy(run_dir: Path, num_envs: int) -> Policy:
-    cfg = vcfg.load(run_dir / "config.toml")
-    saved = make_trainer(cfg)  # the checkpoint's shapes are the run's own (its num_envs)
-    hyper = saved.hyper()
-    template = jax.eval_shape(saved.init, jax.random.PRNGKey(0), hyper)
-    ts, meta = ckpt.load(run_dir / "checkpoints" / "last.npz", template)
-    actor = jax.tree.map(jnp.asarray, ts.td3.actor)
-    wide = make_trainer(vcfg.from_dict(vcfg.as_raw(cfg), [f"env.num_envs={num_envs}"]))
-    return Policy(wide, actor, hyper, int(meta["iteration"]))
+    run = runner.restore(run_dir)
+    wide = vcfg.with_values(run.config, {"env.num_envs": num_envs})
+    return Policy(make_trainer(wide.spec()), run.actor, wide.hyper(), int(run.meta["iteration"]))
 
 
-def _first_episode(env, state, actor, params):
-    """Runs each environment's first episode with the greedy policy; returns (success, the TCP
-    position where it ended (B, 3), the goal it had (B, 3))."""
-    n = env.cfg.num_envs
-    goal0 = state.goal
-
-    def body(carry, _):
-        s, live, ok, end = carry
-        nxt = env.step(s, td3_act(actor, s.obs), params)
-        m = nxt.metrics
-        p = env.obs_position(nxt.final_obs)
-        ended = live & m.done
-        ok = ok | (ended & m.success)
-        end = jnp.where(ended[:, None], p, end)
-        return (nxt, live & ~m.done, ok, end), None
-
-    init = (state, jnp.ones(n, bool), jnp.zeros(n, bool), jnp.zeros((n, 3)))
-    (_, _, ok, end), _ = jax.lax.scan(body, init, None, length=env.cfg.episode_steps)
-    return ok, end, goal0
+def _greedy(env, state, actor, params):
+    """(success, TCP position where each first episode ended (B, 3))."""
+    ep = first_episodes(env, lambda o: td3_act(actor, o), state, params)
+    return ep.end.success, env.obs_position(ep.final_obs)
 
 
 def make_pick(approach: Trainer, lift: Trainer):
@@ -84,11 +63,12 @@ def make_pick(approach: Trainer, lift: Trainer):
         k_a, k_l = jax.random.split(key)
         s_l = env_l.reset(k_l, hyper_l.env)
         s_a = env_a.reset(k_a, hyper_a.env)._replace(mass=s_l.mass)
-        ok_a, tcp, cube = _first_episode(env_a, s_a, actor_a, hyper_a.env)
+        cube = s_a.goal
+        ok_a, tcp = _greedy(env_a, s_a, actor_a, hyper_a.env)
         lateral = jnp.linalg.norm((tcp - cube)[:, :2], axis=-1)
         grasped = ok_a & (lateral <= clearance)
         s_l = env_l.grasp_at(s_l, cube)
-        ok_l, _, _ = _first_episode(env_l, s_l, actor_l, hyper_l.env)
+        ok_l, _ = _greedy(env_l, s_l, actor_l, hyper_l.env)
         return {
             "mass": s_l.mass,
             "approach": ok_a,
@@ -139,9 +119,9 @@ def main(argv=None) -> int:
         approach = load_policy(Path(args.approach), args.episodes)
         lift = load_policy(Path(args.lift), args.episodes)
         for run, want in ((approach, "approach"), (lift, "lift")):
-            if run.trainer.env.cfg.phase != want:
+            if run.trainer.spec.env.phase != want:
                 raise vcfg.ConfigError(
-                    f"--{want}: the run's env.phase is {run.trainer.env.cfg.phase!r}, not {want!r}"
+                    f"--{want}: the run's env.phase is {run.trainer.spec.env.phase!r}, not {want!r}"
                 )
     except (vcfg.ConfigError, ckpt.CheckpointError) as err:
         print(f"error: {err}", file=sys.stderr)

@@ -1,11 +1,12 @@
 """`python -m vicjax.sweep --config PATH [--set section.key=value ...] [--out DIR]`
 
-Hyperparameter and seed sweeps. The `[sweep]` section lists `seeds` and a grid of
-`"section.key" = [values, ...]`; every combination is one member. Keys whose values are traced
-floats (learning rates, tau, noise, the stiffness range, xi, the mass range, ...) vary inside
-ONE jitted program that `jax.vmap`s the whole training run over members; structural keys
-(controller, interface, observation mode, network widths, ...) split the members into variants
-that run as separate programs in the same command. DIR gets `summary.csv` (one row per member),
+Hyperparameter and seed sweeps. The `[sweep]` section lists `seeds`, optional `variants`
+(named tables of settings applied together) and a `grid` of `"section.key" = [values, ...]`;
+every combination is one member. Which members share a program follows from the config's own
+roles: members whose static spec and host settings are equal run as ONE jitted program that
+`jax.vmap`s the whole training run over them, their `traced` settings (learning rates, noise,
+the stiffness range, the mass range, the controller, ...) stacked; every other key splits them
+into programs that compile side by side. DIR gets `summary.csv` (one row per member),
 per-member metrics, and learning-curve plots with 95% confidence bands over seeds.
 """
 
@@ -16,61 +17,19 @@ import csv
 import dataclasses
 import itertools
 import json
-import math
 import sys
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from vicjax import config as vcfg
-from vicjax import parallel
-from vicjax.dynamics import CONTROLLERS
-from vicjax.train import METRIC_COLUMNS, summarise
-from vicjax.trainer import Hyper, Trainer, make_trainer
-
-# Keys a sweep may vary inside one vmapped program: they only reach Hyper (traced floats).
-TRACED_KEYS = {
-    "td3.lr",
-    "td3.actor_lr",
-    "td3.critic_lr",
-    "td3.gamma",
-    "td3.tau",
-    "td3.explore_noise",
-    "td3.target_noise",
-    "td3.target_noise_clip",
-    "env.mass_range",
-    "env.k_range",
-    "env.k_fixed",
-    "env.k_rot",
-    "env.xi",
-    "env.m_d",
-    "env.k_ad",
-    "env.d_max",
-    "env.success_dist",
-    "env.axis_tol",
-    "env.drop_dist",
-    "env.controller",  # names; traced as an index into dynamics.CONTROLLERS
-}
-# Traced keys whose values are names rather than numbers: the allowed names.
-TRACED_CHOICES = {"env.controller": CONTROLLERS}
-# Keys that change shapes, counts or code paths: each distinct value is its own program.
-STRUCTURAL_KEYS = {
-    "env.phase",
-    "env.interface",
-    "env.obs",
-    "env.goal",
-    "td3.actor_hidden",
-    "td3.critic_hidden",
-    "td3.reward_norm",
-    "td3.policy_delay",
-    "td3.batch_size",
-    "td3.updates_per_iteration",
-}
+from vicjax import parallel, plots, runner
+from vicjax.trainer import Hyper, make_trainer
 
 
 @dataclasses.dataclass(frozen=True)
@@ -81,28 +40,15 @@ class Member:
     config: vcfg.Config
 
 
-def _is_number(v) -> bool:
-    if isinstance(v, bool):
-        return False
-    if isinstance(v, int | float):
-        return math.isfinite(v)
-    if isinstance(v, list | tuple):
-        return len(v) > 0 and all(_is_number(x) for x in v)
-    return False
-
-
 def expand(cfg: vcfg.Config) -> list[Member]:
     """Every member of cfg's sweep: seeds x variants x the grid's product, in the order
     written. `variants` is an optional list of tables, each a `name` and "section.key" = value
     overrides applied together (settings that only make sense jointly, such as an interface
-    with its own stiffness range); members of different variants may share a program."""
+    with its own stiffness range). Each member's config is validated by the config module."""
     spec = dict(cfg.sweep)
     seeds = spec.pop("seeds", [cfg.train.seed])
     if not isinstance(seeds, list) or not seeds:
         raise vcfg.ConfigError("sweep.seeds must be a non-empty list of integers")
-    for s in seeds:
-        if isinstance(s, bool) or not isinstance(s, int) or not 0 <= s < 2**31:
-            raise vcfg.ConfigError(f"sweep.seeds entries must be integers in [0, 2^31), got {s!r}")
     grid = spec.pop("grid", {})
     variants = spec.pop("variants", None)
     if spec:
@@ -112,40 +58,27 @@ def expand(cfg: vcfg.Config) -> list[Member]:
     variants = _check_variants(variants)
     if not isinstance(grid, dict):
         raise vcfg.ConfigError('sweep.grid must be a table of "section.key" = [values]')
-    for key, values in grid.items():
-        if key not in TRACED_KEYS | STRUCTURAL_KEYS:
+    known = vcfg.fields()
+    for key, vals in grid.items():
+        if key not in known or key == "train.seed":
             raise vcfg.ConfigError(
-                f"sweep.grid: unknown or unsweepable key {key!r} (traced: "
-                f"{', '.join(sorted(TRACED_KEYS))}; structural: "
-                f"{', '.join(sorted(STRUCTURAL_KEYS))})"
+                f"sweep.grid: unknown or unsweepable key {key!r} (seeds go in sweep.seeds; "
+                f"keys: {', '.join(k for k in known if k != 'train.seed')})"
             )
-        if not isinstance(values, list) or not values:
+        if not isinstance(vals, list) or not vals:
             raise vcfg.ConfigError(f"sweep.grid.{key} must be a non-empty list of values")
-        if key in TRACED_CHOICES:
-            for v in values:
-                if v not in TRACED_CHOICES[key]:
-                    raise vcfg.ConfigError(
-                        f"sweep.grid.{key}: {v!r} is not one of {list(TRACED_CHOICES[key])}"
-                    )
-        elif key in TRACED_KEYS:
-            for v in values:
-                if not _is_number(v):
-                    raise vcfg.ConfigError(
-                        f"sweep.grid.{key}: {v!r} is not numeric (a traced key takes numbers)"
-                    )
-    base = vcfg.from_dict(vcfg.as_raw(cfg))
     keys = list(grid)
     members = []
     combos = itertools.product(seeds, variants, itertools.product(*(grid[k] for k in keys)))
     for seed, variant, combo in combos:
+        if isinstance(seed, bool) or not isinstance(seed, int):
+            raise vcfg.ConfigError(f"sweep.seeds entries must be integers, got {seed!r}")
         values = dict(zip(keys, combo, strict=True))
         settings = {k: v for k, v in variant.items() if k != "name"}
-        overrides = [f"{k}={vcfg._toml_value(v)}" for k, v in {**settings, **values}.items()]
-        overrides.append(f"train.seed={seed}")
         try:
-            member_cfg = vcfg.from_dict(vcfg.as_raw(base), overrides)
+            member_cfg = vcfg.with_values(cfg, {**settings, **values, "train.seed": seed})
         except vcfg.ConfigError as err:
-            where = f"sweep variant {variant['name']!r}: " if variant else ""
+            where = f"sweep variant {variant['name']!r}: " if variant else "sweep: "
             raise vcfg.ConfigError(f"{where}{err}") from None
         if variant:
             values = {"variant": variant["name"], **values}
@@ -176,59 +109,21 @@ def swept_keys(cfg: vcfg.Config) -> list[str]:
     return (["variant"] if cfg.sweep.get("variants") else []) + list(cfg.sweep.get("grid", {}))
 
 
-def traced_controller(members: list[Member]) -> bool:
-    """Whether the controller is swept, and so traced rather than compiled in."""
-    return any("env.controller" in m.values for m in members)
-
-
-def static_key(cfg: vcfg.Config, controller_traced: bool = False):
-    """Members with equal static keys share one program."""
-    env_cfg = cfg.env_config()
-    if controller_traced:
-        env_cfg = dataclasses.replace(env_cfg, controller=CONTROLLERS[0])
-    return (
-        env_cfg,
-        cfg.td3_config(),
-        cfg.td3.buffer_size,
-        cfg.td3.warmup_steps,
-        cfg.train.chunk,
-        cfg.train.iterations,
-        cfg.train.eval_episodes,
-    )
+def program_key(cfg: vcfg.Config):
+    """Members with equal keys share one program: the static spec and every host setting
+    but the seed (which only picks the member's keys)."""
+    return (cfg.spec(), cfg.host(seed=False))
 
 
 def group(members: list[Member]) -> list[list[Member]]:
     groups: dict[Any, list[Member]] = {}
-    traced = traced_controller(members)
     for m in members:
-        groups.setdefault(static_key(m.config, traced), []).append(m)
+        groups.setdefault(program_key(m.config), []).append(m)
     return list(groups.values())
 
 
 def _stack(trees):
     return jax.tree.map(lambda *xs: jnp.stack([jnp.asarray(x) for x in xs]), *trees)
-
-
-class SweepPrograms:
-    """One vmapped, jitted training program for a group of members that share static config.
-    With a sharding (over a mesh's "members" axis), every output keeps the members split."""
-
-    def __init__(self, trainer: Trainer, sharding=None):
-        self.trainer = trainer
-        self.sharding = sharding
-        out = {} if sharding is None else {"out_shardings": sharding}
-        self.init = jax.jit(jax.vmap(trainer.init), **out)
-        self.chunk = jax.jit(jax.vmap(trainer.chunk, in_axes=(0, 0, None)), donate_argnums=0, **out)
-        self.eval_start = jax.jit(jax.vmap(trainer.eval_start), **out)
-
-
-class Compiled(NamedTuple):
-    """A group's programs compiled ahead of time for its members' shapes."""
-
-    init: Any
-    chunk: Any
-    eval_start: Any
-    compile_s: float
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -238,107 +133,80 @@ class Group:
     member; `padding` says how many, and their results are dropped."""
 
     members: list[Member]
-    progs: SweepPrograms
+    progs: runner.Programs
     hyper: Hyper
     keys: jax.Array
     eval_keys: jax.Array
     padding: int = 0
 
+    @property
+    def config(self) -> vcfg.Config:
+        """The group's shared settings (every member has the same spec and host settings)."""
+        return self.members[0].config
+
 
 def prepare(members: list[Member]) -> Group:
-    traced = traced_controller(members)
+    if len({program_key(m.config) for m in members}) != 1:
+        raise ValueError("a group's members must share one program key")  # pragma: no cover
+    cfg = members[0].config
     try:
-        devices = parallel.resolve(members[0].config.train.devices)
+        devices = parallel.resolve(cfg.train.devices)
     except parallel.DeviceError as err:
         raise vcfg.ConfigError(str(err)) from None
     stacked = members + [members[-1]] * (parallel.padded(len(members), len(devices)) - len(members))
-    seeds = [jax.random.split(jax.random.PRNGKey(m.seed)) for m in stacked]
-    hyper = _stack([member_hyper(m.config, traced) for m in stacked])
-    keys = jnp.stack([k[0] for k in seeds])
-    eval_keys = jnp.stack([k[1] for k in seeds])
+    run_keys = [runner.run_keys(m.seed) for m in stacked]
+    hyper = _stack([m.config.hyper() for m in stacked])
+    keys = jnp.stack([k[0] for k in run_keys])
+    eval_keys = jnp.stack([k[1] for k in run_keys])
     sharding = None
     if len(devices) > 1:
         sharding = parallel.leading(parallel.mesh(devices, "members"))
         hyper, keys, eval_keys = jax.device_put((hyper, keys, eval_keys), sharding)
-    return Group(
-        members=members,
-        progs=SweepPrograms(make_trainer(members[0].config), sharding),
-        hyper=hyper,
-        keys=keys,
-        eval_keys=eval_keys,
-        padding=len(stacked) - len(members),
-    )
+    progs = runner.Programs(make_trainer(cfg.spec()), members=True, sharding=sharding)
+    return Group(members, progs, hyper, keys, eval_keys, len(stacked) - len(members))
 
 
-def compile_group(g: Group) -> Compiled:
-    """XLA-compiles a group's programs without running them (threads can do several groups at
-    once: compilation is CPU work, and the GPU machine has many cores)."""
-    t0 = time.perf_counter()
-    ts = jax.eval_shape(g.progs.init, g.keys, g.hyper)
-    if g.progs.sharding is not None:
-        ts = jax.tree.map(
-            lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=g.progs.sharding), ts
-        )
-    init = g.progs.init.lower(g.keys, g.hyper).compile()
-    chunk = g.progs.chunk.lower(ts, g.hyper, True).compile()
-    eval_start = g.progs.eval_start.lower(ts, g.eval_keys, g.hyper).compile()
-    return Compiled(init, chunk, eval_start, time.perf_counter() - t0)
+def compile_group(g: Group) -> runner.Programs:
+    """A group's programs compiled ahead of time (threads compile several groups at once)."""
+    return g.progs.compile(g.keys, g.hyper)
 
 
-def run_group(
-    members: list[Member] | Group, log=print, compiled: Compiled | None = None
-) -> list[list[dict]]:
+def run_group(g: Group, log=print, compiled: runner.Programs | None = None) -> list[list[dict]]:
     """Trains every member of one group at once; returns per-member lists of chunk rows and
-    puts each member's deterministic evaluation in its last row."""
-    g = members if isinstance(members, Group) else prepare(members)
-    members, hyper, keys, eval_keys = g.members, g.hyper, g.keys, g.eval_keys
-    trainer = g.progs.trainer
+    puts each member's greedy evaluation in its last row."""
     progs = compiled or g.progs
-    cfg = members[0].config
-    n_chunks = math.ceil(cfg.train.iterations / cfg.train.chunk)
+    cfg = g.config
+    spec = progs.spec
+    total = runner.n_chunks(spec, cfg.train.iterations)
     t0 = time.perf_counter()
-    ts = progs.init(keys, hyper)
-    rows: list[list[dict]] = [[] for _ in members]
-    for c in range(n_chunks):
-        tc = time.perf_counter()
-        ts, stats = progs.chunk(ts, hyper, True)
-        jax.block_until_ready(stats)
-        now = time.perf_counter()
-        for i in range(len(members)):
-            row = summarise(jax.tree.map(lambda x, i=i: x[i], stats))
-            it = int(ts.iteration[i])
-            row.update(
-                chunk=c,
-                iteration=it,
-                env_steps=it * trainer.num_envs,
-                wall_s=now - t0,
-                env_steps_per_s=cfg.train.chunk * trainer.num_envs / (now - tc),
+    ts = progs.init(g.keys, g.hyper)
+    rows: list[list[dict]] = [[] for _ in g.members]
+    for c in runner.chunks(progs, ts, g.hyper, 0, total):
+        ts = c.state
+        wall = time.perf_counter() - t0
+        for i in range(len(g.members)):
+            rows[i].append(
+                runner.chunk_row(
+                    runner.member(c.stats, i),
+                    chunk=c.index,
+                    iteration=int(ts.iteration[i]),
+                    spec=spec,
+                    wall_s=wall,
+                    seconds=c.seconds,
+                )
             )
-            rows[i].append(row)
         log(
-            f"  chunk {c + 1}/{n_chunks}: mean success "
-            f"{np.nanmean([r[-1]['success_rate'] for r in rows]):.2f}, {now - t0:.0f} s"
+            f"  chunk {c.index + 1}/{total}: mean success "
+            f"{np.nanmean([r[-1]['success_rate'] for r in rows]):.2f}, {wall:.0f} s"
         )
-    # evaluation: same compiled chunk, learning off, one episode of every environment
-    ev = progs.eval_start(jax.tree.map(jnp.copy, ts), eval_keys, hyper)
-    total = None
-    for _ in range(trainer.eval_chunks):
-        ev, stats = progs.chunk(ev, hyper, False)
-        total = stats if total is None else jax.tree.map(lambda a, b: a + b, total, stats)
-    for i in range(len(members)):
-        s = summarise(jax.tree.map(lambda x, i=i: x[i], total))
+    sums = runner.evaluate(progs, ts.td3.actor, g.hyper, g.eval_keys, cfg.train.eval_episodes)
+    for i in range(len(g.members)):
+        s = runner.summarise(runner.member(sums, i))
         rows[i][-1]["eval_success_rate"] = s["success_rate"]
+        rows[i][-1]["eval_held_rate"] = s["held_rate"]
         rows[i][-1]["eval_episode_reward"] = s["episode_reward"]
         rows[i][-1]["eval_final_distance_m"] = s["final_distance_m"]
     return rows
-
-
-def member_hyper(cfg: vcfg.Config, controller_traced: bool = False) -> Hyper:
-    """The traced hyperparameters of one member (what the vmapped program stacks)."""
-    env = cfg.env_params()
-    if controller_traced:
-        env = env._replace(controller=jnp.int32(CONTROLLERS.index(cfg.env.controller)))
-    return Hyper(td3=cfg.td3_hparams(), env=env)
 
 
 def write_outputs(
@@ -353,7 +221,7 @@ def write_outputs(
     (out / "members").mkdir(exist_ok=True)
     for m, r in zip(members, rows, strict=True):
         with open(out / "members" / f"member_{m.index:03d}.csv", "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=METRIC_COLUMNS, extrasaction="ignore")
+            w = csv.DictWriter(f, fieldnames=runner.METRIC_COLUMNS, extrasaction="ignore")
             w.writeheader()
             w.writerows(r)
     with open(out / "summary.csv", "w", newline="") as f:
@@ -362,8 +230,10 @@ def write_outputs(
             "seed",
             *swept,
             "success_rate",
+            "held_rate",
             "episode_reward",
             "eval_success_rate",
+            "eval_held_rate",
             "eval_final_distance_m",
             "env_steps",
         ]
@@ -379,8 +249,10 @@ def write_outputs(
                     for k in swept
                 },
                 "success_rate": last["success_rate"],
+                "held_rate": last["held_rate"],
                 "episode_reward": last["episode_reward"],
                 "eval_success_rate": last["eval_success_rate"],
+                "eval_held_rate": last["eval_held_rate"],
                 "eval_final_distance_m": last["eval_final_distance_m"],
                 "env_steps": last["env_steps"],
             }
@@ -397,57 +269,6 @@ def write_outputs(
         )
         + "\n"
     )
-
-
-def plot_curves(out: Path, members: list[Member], rows: list[list[dict]], swept: list[str]):
-    """Learning curves (episode reward, final distance per axis) with 95% confidence bands
-    over seeds: members that differ only in their seed form one curve. One figure per variant
-    (`learning_curves_<variant>.png`) when the sweep has variants, else `learning_curves.png`."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    by_variant: dict[str, dict[str, list[list[dict]]]] = {}
-    for m, r in zip(members, rows, strict=True):
-        label = ", ".join(f"{k.split('.')[-1]}={m.values[k]}" for k in swept if k != "variant")
-        by_variant.setdefault(m.values.get("variant", ""), {}).setdefault(
-            label or "run", []
-        ).append(r)
-    panels = [
-        ("episode_reward", "episode reward"),
-        ("dist_x", "final |dx| (m)"),
-        ("dist_y", "final |dy| (m)"),
-        ("dist_z", "final |dz| (m)"),
-    ]
-    written = []
-    for variant, curves in by_variant.items():
-        fig, axes = plt.subplots(1, 4, figsize=(18, 4))
-        for label, runs in curves.items():
-            x = np.array([r["env_steps"] for r in runs[0]])
-            for ax, (col, title) in zip(axes, panels, strict=True):
-                y = np.array([[r[col] for r in run] for run in runs], dtype=float)
-                mean = np.nanmean(y, axis=0)
-                n = np.sum(np.isfinite(y), axis=0)
-                sem = (
-                    np.nanstd(y, axis=0, ddof=1) / np.sqrt(np.maximum(n, 1)) if len(runs) > 1 else 0
-                )
-                line = ax.plot(x, mean, label=f"{label} (n={len(runs)})")[0]
-                ax.fill_between(
-                    x, mean - 1.96 * sem, mean + 1.96 * sem, color=line.get_color(), alpha=0.2
-                )
-                ax.set_title(title)
-                ax.set_xlabel("env steps per member")
-                ax.grid(alpha=0.3)
-        axes[0].legend(fontsize=7)
-        head = f"{variant}: " if variant else ""
-        fig.suptitle(f"{head}mean over seeds, shaded: 95% confidence interval")
-        fig.tight_layout()
-        name = f"learning_curves_{variant}.png" if variant else "learning_curves.png"
-        fig.savefig(out / name, dpi=110)
-        plt.close(fig)
-        written.append(out / name)
-    return written
 
 
 def main(argv=None) -> int:
@@ -497,7 +318,7 @@ def main(argv=None) -> int:
     rows = [all_rows[m.index] for m in members]
     write_outputs(out, members, rows, swept, wall, compile_wall)
     (out / "config.toml").write_text(vcfg.to_toml(cfg))
-    plot_curves(out, members, rows, swept)
+    plots.sweep_curves(out, members, rows, swept)
     print(f"wrote {out / 'summary.csv'} ({len(members)} members, {wall:.1f} s)")
     return 0
 

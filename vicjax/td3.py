@@ -140,11 +140,38 @@ def _td3_init_jit(
     )
 
 
+def td3_target(
+    state: TD3State, batch: Transition, key: jax.Array, cfg: TD3Config, hp: TD3Hparams
+) -> jax.Array:
+    """The critics' regression target y, shape (B,), with no gradient (SPEC section 4 / thesis
+    Eq. 2.16-2.17)::
+
+        a' = clip(pi'(s') + clip(sigma eps, -c, c), -1, 1),         eps ~ N(0, I)
+        y  = r + gamma (1 - terminated) min(Q1'(s', a'), Q2'(s', a'))
+
+    with the target networks pi', Q1', Q2' and r standardised over the batch first,
+    (r - mean r) / (std r + 1e-6), if ``cfg.reward_norm``. ``key`` is passed unchanged to
+    ``target_action``, so it alone draws eps. ``td3_update`` regresses on exactly this y.
+    """
+    reward = batch.reward.astype(jnp.float32)
+    if cfg.reward_norm:
+        # Per-batch standardisation as in the thesis's training script (Listing 1, line 283).
+        reward = (reward - jnp.mean(reward)) / (jnp.std(reward) + 1e-6)
+
+    # Clipped double-Q target, SPEC section 4 / thesis Eq. 2.16-2.17.
+    a_next = target_action(state.actor_target, batch.next_obs, key, hp)
+    q1_next = q_value(state.critic1_target, batch.next_obs, a_next)
+    q2_next = q_value(state.critic2_target, batch.next_obs, a_next)
+    not_done = 1.0 - batch.terminated.astype(jnp.float32)
+    return jax.lax.stop_gradient(reward + hp.gamma * not_done * jnp.minimum(q1_next, q2_next))
+
+
 def td3_update(
     state: TD3State, batch: Transition, key: jax.Array, cfg: TD3Config, hp: TD3Hparams
 ) -> tuple[TD3State, dict[str, jax.Array]]:
     """One TD3 update on a batch (obs (B, obs_dim), action (B, act_dim), reward (B,),
-    next_obs (B, obs_dim), terminated (B,)). ``key`` feeds the target-policy smoothing noise.
+    next_obs (B, obs_dim), terminated (B,)). ``key`` feeds the target-policy smoothing noise
+    (it is passed unchanged to ``td3_target``).
 
     SPEC section 4 / thesis Eq. 2.16-2.19::
 
@@ -156,7 +183,13 @@ def td3_update(
     the actor (loss -mean Q1(s, pi(s))) and the Polyak updates theta' <- tau theta + (1 - tau)
     theta' of all three targets happen only when (step + 1) % policy_delay == 0, selected with
     ``lax.cond`` so one trace serves every step (the actor's Adam state does not advance on
-    the other steps).
+    the other steps). y is ``td3_target(state, batch, key, cfg, hp)``.
+
+    Metrics (float32 scalars): ``critic_loss`` L, ``q_mean`` mean Q1(s, a), ``target_mean``
+    mean y, ``actor_loss`` (0 when the actor did not update) and ``actor_updates`` (1 when the
+    delayed actor / target update ran in this call, else 0), so the mean actor loss over summed
+    metrics is sum(actor_loss) / sum(actor_updates).
+
     Jit with ``cfg`` static; ``state``, ``batch``, ``key`` and ``hp`` may all be traced.
     """
     if cfg.policy_delay < 1:
@@ -164,17 +197,7 @@ def td3_update(
     critic_opt = adam(hp.critic_lr, max_grad_norm=cfg.max_grad_norm)
     actor_opt = adam(hp.actor_lr, max_grad_norm=cfg.max_grad_norm)
 
-    reward = batch.reward.astype(jnp.float32)
-    if cfg.reward_norm:
-        # Per-batch standardisation as in the thesis's training script (Listing 1, line 283).
-        reward = (reward - jnp.mean(reward)) / (jnp.std(reward) + 1e-6)
-
-    # Clipped double-Q target, SPEC section 4 / thesis Eq. 2.16-2.17.
-    a_next = target_action(state.actor_target, batch.next_obs, key, hp)
-    q1_next = q_value(state.critic1_target, batch.next_obs, a_next)
-    q2_next = q_value(state.critic2_target, batch.next_obs, a_next)
-    not_done = 1.0 - batch.terminated.astype(jnp.float32)
-    y = jax.lax.stop_gradient(reward + hp.gamma * not_done * jnp.minimum(q1_next, q2_next))
+    y = td3_target(state, batch, key, cfg, hp)
 
     # Both critics regress to the same y, thesis Eq. 2.18-2.19.
     def critic_loss_fn(critics: tuple[MLPParams, MLPParams]) -> tuple[jax.Array, jax.Array]:
@@ -216,8 +239,9 @@ def td3_update(
     def skip(ops):
         return ops, jnp.zeros((), jnp.float32)
 
+    delayed = step % cfg.policy_delay == 0
     (actor, actor_opt_state, actor_t, critic1_t, critic2_t), actor_loss = jax.lax.cond(
-        step % cfg.policy_delay == 0, delayed_update, skip, policy_operands
+        delayed, delayed_update, skip, policy_operands
     )
 
     new_state = state._replace(
@@ -236,5 +260,8 @@ def td3_update(
         "actor_loss": actor_loss,
         "q_mean": jnp.mean(q1),
         "target_mean": jnp.mean(y),
+        # actor_loss is 0 on the non-delayed calls: a caller summing metrics over updates
+        # divides the summed actor_loss by the summed actor_updates, not by the update count.
+        "actor_updates": delayed.astype(jnp.float32),
     }
     return new_state, metrics

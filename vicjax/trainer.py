@@ -1,26 +1,30 @@
-"""The jitted TD3 training program: `make_trainer(config)` -> init / chunk / evaluate.
+"""The jitted TD3 training program: `make_trainer(spec)` -> init / chunk / evaluation rollouts.
 
-Owns the training state (environments, TD3 networks and optimisers, replay, key, counters), one
-training iteration (all environments step; their transitions enter the replay; a fixed number
-of TD3 updates), the `lax.scan` over a chunk of iterations with its summed statistics, and the
-deterministic evaluation that reuses the same compiled chunk with learning switched off.
-Everything here is pure and jittable; `vicjax.train` is the thin host loop around it.
+Owns the program's contract (`TrainSpec`: everything static a program is built from, hashable;
+`Hyper`: everything it traces), the training state (environments, TD3 networks and optimisers,
+replay, key, counters), one training iteration (all environments step; their transitions enter
+the replay; a fixed number of TD3 updates), the `lax.scan` over a chunk of iterations with its
+summed statistics, the greedy first-episode rollout that evaluation, trajectory plots and the
+pick share, and the mass bins every report uses. Everything here is pure and jittable; the
+host loops are in `vicjax.runner`. This module never reads a config: the config module builds
+a `TrainSpec` and a `Hyper` for it.
 
-Static settings come from the Config (shapes, counts, names); `Hyper` carries the floats a
-sweep may vmap over. Keys are split once per iteration into named subkeys.
+The environment is anything with the batched `reset` / `step` / `transition` of
+`vicjax.env.Environment` and `StepMetrics`-shaped metrics, so the trainer is tested on a fake
+environment without MuJoCo. Keys are split once per iteration into named subkeys.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 
 from vicjax import env as vic_env
-from vicjax.config import Config
 from vicjax.replay import ReplayState, Transition, replay_add, replay_init, replay_sample
 from vicjax.td3 import (
     TD3Config,
@@ -32,15 +36,36 @@ from vicjax.td3 import (
     td3_update,
 )
 
-MASS_BINS = ((1.0, 2.0), (2.0, 3.0), (3.0, 4.0))  # [1,2), [2,3), [3,4] kg
+# The mass bins of every report: [1, 2), [2, 3), [3, 4] kg (the last bin is closed).
+MASS_BINS = ((1.0, 2.0), (2.0, 3.0), (3.0, 4.0))
+BIN_NAMES = tuple(f"{lo:g}_{hi:g}kg" for lo, hi in MASS_BINS)
 
 
 def mass_bins(mass):
-    """(..., 3) bool: which of MASS_BINS each mass falls in (the last bin is closed)."""
-    return jnp.stack(
-        [(mass >= lo) & ((mass < hi) | (hi == MASS_BINS[-1][1])) for lo, hi in MASS_BINS],
-        axis=-1,
-    )
+    """(..., 3) bool: which of MASS_BINS each mass falls in."""
+    last = MASS_BINS[-1][1]
+    return jnp.stack([(mass >= lo) & ((mass < hi) | (hi == last)) for lo, hi in MASS_BINS], axis=-1)
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainSpec:
+    """The static contract of a training program: equal specs share one compiled program."""
+
+    env: vic_env.EnvConfig
+    td3: TD3Config
+    batch_size: int
+    updates_per_iteration: int
+    buffer_size: int
+    warmup_steps: int  # env steps of uniformly random actions before the policy acts
+    chunk: int  # iterations per jitted chunk
+
+    @property
+    def num_envs(self) -> int:
+        return self.env.num_envs
+
+    @property
+    def warmup_iterations(self) -> int:
+        return math.ceil(self.warmup_steps / self.num_envs)
 
 
 class Hyper(NamedTuple):
@@ -56,13 +81,12 @@ class TrainState(NamedTuple):
     replay: ReplayState
     key: jax.Array
     iteration: jax.Array  # int32 iterations done (env steps = iteration * num_envs)
-    episodes: jax.Array  # (B,) int32 episodes finished per environment
 
 
-class ChunkStats(NamedTuple):
-    """Sums over a chunk; `vicjax.train.summarise` turns them into means."""
+class EpisodeSums(NamedTuple):
+    """Sums over finished episodes; `vicjax.runner.summarise` turns them into means."""
 
-    episodes: jax.Array  # finished episodes counted
+    episodes: jax.Array
     successes: jax.Array
     returns: jax.Array
     final_dist: jax.Array  # (3,) per-axis |x_d - p| at episode end
@@ -71,22 +95,119 @@ class ChunkStats(NamedTuple):
     diverged: jax.Array
     bin_episodes: jax.Array  # (3,)
     bin_successes: jax.Array  # (3,)
-    updates: jax.Array
+    held: jax.Array  # episodes that ended held (within success_dist for the last N steps)
+    bin_held: jax.Array  # (3,)
+    overshoot: jax.Array  # m, summed over episodes
+    settle_steps: jax.Array  # steps before the final hold began, summed over held episodes
+
+    @staticmethod
+    def zeros() -> EpisodeSums:
+        z, z3 = jnp.zeros((), jnp.float32), jnp.zeros((3,), jnp.float32)
+        return EpisodeSums(z, z, z, z3, z, z, z, z3, z3, z, z3, z, z)
+
+    @staticmethod
+    def of(m: vic_env.StepMetrics, weight) -> EpisodeSums:
+        """The sums of a batch of episode ends (`m` at each end), each counted with `weight`."""
+        w = weight.astype(jnp.float32)
+        bins = mass_bins(m.mass).astype(jnp.float32)
+        succ = w * m.success
+        held = w * m.held
+        return EpisodeSums(
+            episodes=w.sum(),
+            successes=succ.sum(),
+            returns=(w * m.episode_return).sum(),
+            final_dist=(w[:, None] * m.dist).sum(0),
+            final_norm=(w * jnp.linalg.norm(m.dist, axis=-1)).sum(),
+            dropped=(w * m.dropped).sum(),
+            diverged=(w * m.diverged).sum(),
+            bin_episodes=(w[:, None] * bins).sum(0),
+            bin_successes=(succ[:, None] * bins).sum(0),
+            held=held.sum(),
+            bin_held=(held[:, None] * bins).sum(0),
+            overshoot=(w * m.overshoot).sum(),
+            settle_steps=(held * m.settle_steps).sum(),
+        )
+
+
+class LearnerSums(NamedTuple):
+    updates: jax.Array  # TD3 updates done
+    actor_updates: jax.Array  # of which delayed actor updates (the actor loss is theirs)
     critic_loss: jax.Array
     actor_loss: jax.Array
     q_mean: jax.Array
 
-    @staticmethod
-    def zeros() -> ChunkStats:
-        z = jnp.zeros((), jnp.float32)
-        return ChunkStats(z, z, z, jnp.zeros(3), z, z, z, jnp.zeros(3), jnp.zeros(3), z, z, z, z)
+
+class ChunkStats(NamedTuple):
+    episodes: EpisodeSums
+    learner: LearnerSums
+
+
+def _add(a, b):
+    return jax.tree.map(jnp.add, a, b)
+
+
+class IterKeys(NamedTuple):
+    next: jax.Array
+    explore: jax.Array
+    random: jax.Array
+    update: jax.Array
+
+
+class Episode(NamedTuple):
+    """Each environment's first episode from a given start: its end-of-episode metrics, the
+    observation it ended in, and per step (leading axis T) what `record` returned and whether
+    the step belonged to the first episode."""
+
+    end: vic_env.StepMetrics
+    final_obs: jax.Array
+    record: Any
+    live: jax.Array  # (T, B) bool
+
+
+class Evaluation(NamedTuple):
+    """A greedy evaluation round: the sums of its episodes and what they looked like."""
+
+    sums: EpisodeSums
+    start: Any  # the environments' Frame at reset (B, ...)
+    frames: Any  # their Frames after each step (T, B, ...)
+    live: jax.Array  # (T, B) the step belongs to the first episode
+    goal: jax.Array  # (B, 3)
+    mass: jax.Array  # (B,)
+
+
+def first_episodes(env, policy: Callable, state, params, record: Callable | None = None) -> Episode:
+    """Runs `policy(obs) -> action` from `state` (a batch) for one episode of every
+    environment, with `env.transition` (no resets): the one place where "count only each
+    environment's first episode" is written. record(state, action, next_state) -> pytree is
+    kept per step, e.g. joint positions for a video."""
+    n, horizon = env.cfg.num_envs, env.cfg.episode_steps
+
+    def body(carry, _):
+        s, live, end, final_obs = carry
+        action = policy(s.obs)
+        nxt = env.transition(s, action, params)
+        done = nxt.terminated | (nxt.t >= horizon)
+        ended = live & done
+        m = nxt.metrics._replace(done=done)
+        end = jax.tree.map(lambda old, new: jnp.where(_bcast(ended, new), new, old), end, m)
+        final_obs = jnp.where(ended[:, None], nxt.obs, final_obs)
+        rec = None if record is None else record(s, action, nxt)
+        return (nxt, live & ~done, end, final_obs), (rec, live)
+
+    end0 = state.metrics._replace(done=jnp.zeros((n,), bool))
+    init = (state, jnp.ones((n,), bool), end0, state.obs)
+    (_, _, end, final_obs), (rec, live) = jax.lax.scan(body, init, None, length=horizon)
+    return Episode(end=end, final_obs=final_obs, record=rec, live=live)
+
+
+def _bcast(mask, x):
+    return mask.reshape(mask.shape + (1,) * (x.ndim - mask.ndim))
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Trainer:
-    config: Config
-    env: vic_env.LiftEnv
-    td3_cfg: TD3Config
+    spec: TrainSpec
+    env: Any  # a vicjax.env.Environment
     # Set when the environment batch is spread over devices: each sampled TD3 batch is split
     # the same way, so every device differentiates its share and XLA's all-reduce averages
     # the gradients; the learner stays replicated.
@@ -94,134 +215,131 @@ class Trainer:
 
     @property
     def num_envs(self) -> int:
-        return self.env.cfg.num_envs
+        return self.spec.num_envs
 
-    @property
-    def warmup_iterations(self) -> int:
-        return math.ceil(self.config.td3.warmup_steps / self.num_envs)
-
-    def hyper(self) -> Hyper:
-        return Hyper(td3=self.config.td3_hparams(), env=self.config.env_params())
-
-    # ---- pure functions (jit them; vmap them over keys and Hyper for sweeps) ------------------
+    # ---- pure functions (jit them; vmap them over keys and Hyper for sweeps) ----------------
     def init(self, key: jax.Array, hyper: Hyper) -> TrainState:
         k_env, k_td3, k_run = jax.random.split(key, 3)
         env_state = self.env.reset(k_env, hyper.env)
-        cfg = self.env.cfg
+        t = self.spec.td3
         example = Transition(
-            obs=jnp.zeros((cfg.obs_dim,)),
-            action=jnp.zeros((cfg.act_dim,)),
+            obs=jnp.zeros((t.obs_dim,)),
+            action=jnp.zeros((t.act_dim,)),
             reward=jnp.zeros(()),
-            next_obs=jnp.zeros((cfg.obs_dim,)),
+            next_obs=jnp.zeros((t.obs_dim,)),
             terminated=jnp.zeros(()),
         )
         return TrainState(
             env=env_state,
-            td3=td3_init(k_td3, self.td3_cfg),
-            replay=replay_init(self.config.td3.buffer_size, example),
+            td3=td3_init(k_td3, t),
+            replay=replay_init(self.spec.buffer_size, example),
             key=k_run,
             iteration=jnp.zeros((), jnp.int32),
-            episodes=jnp.zeros((self.num_envs,), jnp.int32),
         )
 
-    def chunk(self, ts: TrainState, hyper: Hyper, learn) -> tuple[TrainState, ChunkStats]:
-        """`config.train.chunk` iterations. learn=False: deterministic actions, no replay
-        writes, no updates, and only each environment's first episode is counted."""
-        learn = jnp.asarray(learn, bool)
+    def chunk(self, ts: TrainState, hyper: Hyper) -> tuple[TrainState, ChunkStats]:
+        """`spec.chunk` training iterations, with their summed statistics."""
 
         def body(carry, _):
-            return self._iteration(carry, hyper, learn), None
+            return self._iteration(carry, hyper), None
 
-        (ts, stats), _ = jax.lax.scan(
-            body, (ts, ChunkStats.zeros()), None, length=self.config.train.chunk
+        zeros = ChunkStats(
+            episodes=EpisodeSums.zeros(),
+            learner=LearnerSums(*([jnp.zeros((), jnp.float32)] * 5)),
         )
+        (ts, stats), _ = jax.lax.scan(body, (ts, zeros), None, length=self.spec.chunk)
         return ts, stats
 
-    def _iteration(self, carry, hyper: Hyper, learn):
+    def _iteration(self, carry, hyper: Hyper):
         ts, stats = carry
-        t3 = self.config.td3
-        k_next, k_explore, k_random, k_update = jax.random.split(ts.key, 4)
+        spec = self.spec
+        keys = IterKeys(*jax.random.split(ts.key, 4))
         obs = ts.env.obs
-        warm = ts.iteration < self.warmup_iterations
+        warm = ts.iteration < spec.warmup_iterations
         random = jax.random.uniform(
-            k_random, (self.num_envs, self.env.cfg.act_dim), minval=-1.0, maxval=1.0
+            keys.random, (self.num_envs, spec.td3.act_dim), minval=-1.0, maxval=1.0
         )
-        noisy = td3_explore(ts.td3.actor, obs, k_explore, hyper.td3.explore_noise)
-        greedy = td3_act(ts.td3.actor, obs)
-        action = jnp.where(learn, jnp.where(warm, random, noisy), greedy)
+        noisy = td3_explore(ts.td3.actor, obs, keys.explore, hyper.td3.explore_noise)
+        action = jnp.where(warm, random, noisy)
         env_state = self.env.step(ts.env, action, hyper.env)
         transitions = Transition(
             obs=obs,
             action=action,
             reward=env_state.reward,
-            next_obs=env_state.final_obs,  # bootstraps through truncation, not termination
-            terminated=env_state.terminated.astype(jnp.float32),
+            # the observation the step reached, not the next episode's first: a time limit
+            # is bootstrapped through from where the episode really got to
+            next_obs=env_state.final_obs,
+            terminated=env_state.terminated.astype(jnp.float32),  # never a time limit
         )
-        replay = jax.lax.cond(learn, lambda r: replay_add(r, transitions), lambda r: r, ts.replay)
-        ready = learn & ~warm & (replay.size >= t3.batch_size) & (t3.updates_per_iteration > 0)
-
-        def updates(td3_state):
-            def one(c, k):
-                k_sample, k_td3 = jax.random.split(k)
-                batch = replay_sample(replay, k_sample, t3.batch_size)
-                if self.batch_sharding is not None:
-                    batch = jax.lax.with_sharding_constraint(batch, self.batch_sharding)
-                c, info = td3_update(c, batch, k_td3, self.td3_cfg, hyper.td3)
-                return c, info
-
-            keys = jax.random.split(k_update, max(t3.updates_per_iteration, 1))
-            td3_state, info = jax.lax.scan(one, td3_state, keys)
-            return td3_state, jax.tree.map(jnp.sum, info)
-
-        def no_updates(td3_state):
-            z = jnp.zeros((), jnp.float32)
-            return td3_state, {"critic_loss": z, "actor_loss": z, "q_mean": z, "target_mean": z}
-
-        td3_state, info = jax.lax.cond(ready, updates, no_updates, ts.td3)
-        n_upd = jnp.where(ready, float(t3.updates_per_iteration), 0.0)
+        replay = replay_add(ts.replay, transitions)
+        td3_state, learner = self._updates(ts.td3, replay, keys.update, hyper, warm)
 
         m = env_state.metrics
-        count = m.done & (learn | (ts.episodes == 0))
-        w = count.astype(jnp.float32)
-        bins = mass_bins(m.mass).astype(jnp.float32)
-        succ = w * m.success
         stats = ChunkStats(
-            episodes=stats.episodes + w.sum(),
-            successes=stats.successes + succ.sum(),
-            returns=stats.returns + (w * m.episode_return).sum(),
-            final_dist=stats.final_dist + (w[:, None] * m.dist).sum(0),
-            final_norm=stats.final_norm + (w * jnp.linalg.norm(m.dist, axis=-1)).sum(),
-            dropped=stats.dropped + (w * m.dropped).sum(),
-            diverged=stats.diverged + (w * m.diverged).sum(),
-            bin_episodes=stats.bin_episodes + (w[:, None] * bins).sum(0),
-            bin_successes=stats.bin_successes + (succ[:, None] * bins).sum(0),
-            updates=stats.updates + n_upd,
-            critic_loss=stats.critic_loss + info["critic_loss"],
-            actor_loss=stats.actor_loss + info["actor_loss"],
-            q_mean=stats.q_mean + info["q_mean"],
+            episodes=_add(stats.episodes, EpisodeSums.of(m, m.done)),
+            learner=_add(stats.learner, learner),
         )
         ts = TrainState(
             env=env_state,
             td3=td3_state,
             replay=replay,
-            key=k_next,
+            key=keys.next,
             iteration=ts.iteration + 1,
-            episodes=ts.episodes + m.done.astype(jnp.int32),
         )
         return ts, stats
 
-    def eval_start(self, ts: TrainState, key: jax.Array, hyper: Hyper) -> TrainState:
-        """Fresh evaluation episodes for the current policy (learning state untouched)."""
-        return ts._replace(env=self.env.reset(key, hyper.env), episodes=jnp.zeros_like(ts.episodes))
+    def _updates(self, td3_state, replay, key, hyper: Hyper, warm):
+        spec = self.spec
+        zero = jnp.zeros((), jnp.float32)
+        nothing = LearnerSums(zero, zero, zero, zero, zero)
+        if spec.updates_per_iteration == 0:
+            return td3_state, nothing
 
-    @property
-    def eval_chunks(self) -> int:
-        """Chunks that cover one whole episode of every environment."""
-        return math.ceil(self.env.cfg.episode_steps / self.config.train.chunk)
+        def updates(c):
+            def one(c, k):
+                k_sample, k_td3 = jax.random.split(k)
+                batch = replay_sample(replay, k_sample, spec.batch_size)
+                if self.batch_sharding is not None:
+                    batch = jax.lax.with_sharding_constraint(batch, self.batch_sharding)
+                return td3_update(c, batch, k_td3, spec.td3, hyper.td3)
+
+            c, info = jax.lax.scan(one, c, jax.random.split(key, spec.updates_per_iteration))
+            info = jax.tree.map(jnp.sum, info)
+            return c, LearnerSums(
+                updates=jnp.float32(spec.updates_per_iteration),
+                actor_updates=info["actor_updates"],
+                critic_loss=info["critic_loss"],
+                actor_loss=info["actor_loss"],
+                q_mean=info["q_mean"],
+            )
+
+        ready = ~warm & (replay.size >= spec.batch_size)
+        return jax.lax.cond(ready, updates, lambda c: (c, nothing), td3_state)
+
+    # ---- greedy evaluation --------------------------------------------------------------------
+    def evaluate(self, actor, key: jax.Array, hyper: Hyper) -> Evaluation:
+        """The greedy policy's first episode in every environment from fresh resets, with its
+        frames. Reads only the actor: the learner's state (replay included) is never copied.
+        One program serves the training's final evaluation and `vicjax.evaluate`'s plots."""
+        env, p = self.env, hyper.env
+        s0 = env.reset(key, p)
+
+        def record(s, action, nxt):
+            return env.frames(nxt, action, p)
+
+        ep = first_episodes(env, lambda o: td3_act(actor, o), s0, p, record)
+        return Evaluation(
+            sums=EpisodeSums.of(ep.end, jnp.ones((self.num_envs,), bool)),
+            start=env.frames(s0, s0.prev_action, p),
+            frames=ep.record,
+            live=ep.live,
+            goal=s0.goal,
+            mass=s0.mass,
+        )
 
 
-def make_trainer(config: Config, batch_sharding: Any = None) -> Trainer:
-    env = vic_env.LiftEnv.create(config.env_config())
-    return Trainer(
-        config=config, env=env, td3_cfg=config.td3_config(), batch_sharding=batch_sharding
-    )
+def make_trainer(spec: TrainSpec, env: Any = None, batch_sharding: Any = None) -> Trainer:
+    """The program for `spec`; `env` defaults to the UR5 environment of `spec.env`."""
+    if env is None:
+        env = vic_env.UR5Env.create(spec.env)
+    return Trainer(spec=spec, env=env, batch_sharding=batch_sharding)

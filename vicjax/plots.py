@@ -1,0 +1,174 @@
+"""Every figure vicjax draws, from numbers already on the host (Matplotlib, Agg backend).
+
+Owns: the learning curves of one run (`curves.png`, from its metrics rows), the figures of
+an evaluation round (TCP trajectories against goals, per-axis distance, the stiffness chosen
+for light and heavy cubes) and a sweep's learning curves with 95% confidence bands over
+seeds.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def training_curves(rows: list[dict], path: Path) -> Path:
+    """curves.png of one run against env steps: episode reward, success rate (overall and
+    per mass bin), final distance per axis, dropped and diverged rates, critic and actor
+    loss. `rows` are metrics.csv rows (strings or numbers)."""
+    plt = _plt()
+
+    def col(name):
+        return np.array([float(r[name]) if r.get(name) not in (None, "") else np.nan for r in rows])
+
+    x = col("env_steps")
+    panels = [
+        ("episode reward", ["episode_reward"]),
+        (
+            "success (solid) and held (dashed)",
+            [k for k in rows[0] if k.startswith(("success", "held"))],
+        ),
+        ("final |x_d - p| per axis (m)", ["dist_x", "dist_y", "dist_z"]),
+        ("failures", ["dropped_rate", "diverged_rate"]),
+        ("critic loss", ["critic_loss"]),
+        ("actor loss", ["actor_loss"]),
+    ]
+    fig, axes = plt.subplots(2, 3, figsize=(15, 7.5))
+    for ax, (title, names) in zip(axes.ravel(), panels, strict=True):
+        for name in names:
+            ax.plot(x, col(name), label=name, lw=1.5, ls="--" if name.startswith("held") else "-")
+        ax.set_title(title)
+        ax.set_xlabel("env steps")
+        ax.grid(alpha=0.3)
+        if len(names) > 1:
+            ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def episodes(ev, out: Path, dt: float, n: int = 5) -> list[Path]:
+    """trajectories.png, distance_per_axis.png and stiffness.png of an evaluation round."""
+    plt = _plt()
+
+    pos = np.concatenate([np.asarray(ev.start.pos)[None], np.asarray(ev.frames.pos)])
+    dist, k, live, goal, mass = (
+        np.asarray(x) for x in (ev.frames.dist, ev.frames.stiffness, ev.live, ev.goal, ev.mass)
+    )
+    n = min(n, pos.shape[1])
+    t = np.arange(pos.shape[0]) * dt
+    written = []
+
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8), sharex=True)
+    for i in range(n):
+        steps = int(live[:, i].sum())
+        for a, ax in enumerate(axes):
+            line = ax.plot(t[: steps + 1], pos[: steps + 1, i, a], label=f"{mass[i]:.2f} kg")[0]
+            ax.axhline(goal[i, a], color=line.get_color(), ls=":", lw=1)
+    for a, ax in enumerate(axes):
+        ax.set_title(f"TCP {'xyz'[a]} (dotted: goal)")
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel("m")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.suptitle(f"Trajectories of the trained policy, {n} episodes")
+    fig.tight_layout()
+    written.append(out / "trajectories.png")
+    fig.savefig(written[-1], dpi=120)
+    plt.close(fig)
+
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8), sharex=True)
+    steps = np.arange(1, dist.shape[0] + 1)
+    masked = np.where(live[..., None], dist, np.nan)
+    for a, ax in enumerate(axes):
+        for i in range(n):
+            ax.plot(steps, masked[:, i, a], lw=1, alpha=0.8)
+        ax.plot(steps, np.nanmean(masked[:, :, a], axis=1), color="k", lw=2, label="mean")
+        ax.set_title(f"|x_d - p| along {'xyz'[a]}")
+        ax.set_xlabel("step")
+        ax.set_ylabel("m")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    written.append(out / "distance_per_axis.png")
+    fig.savefig(written[-1], dpi=120)
+    plt.close(fig)
+
+    # the thesis's point: the stiffness chosen should depend on the (unobserved) mass
+    order = np.argsort(mass)
+    picks = np.unique(np.concatenate([order[:2], order[-2:]]))
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8), sharex=True)
+    kk = np.where(live[..., None], k, np.nan)
+    for i in picks:
+        for a, ax in enumerate(axes):
+            ax.plot(t[1:], kk[:, i, a], label=f"{mass[i]:.2f} kg")
+    for a, ax in enumerate(axes):
+        ax.set_title(f"stiffness k_{'xyz'[a]} chosen")
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel("N/m")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    written.append(out / "stiffness.png")
+    fig.savefig(written[-1], dpi=120)
+    plt.close(fig)
+    return written
+
+
+def sweep_curves(out: Path, members, rows: list[list[dict]], swept: list[str]) -> list[Path]:
+    """Learning curves (episode reward, final distance per axis) with 95% confidence bands
+    over seeds: members that differ only in their seed form one curve. One figure per variant
+    (`learning_curves_<variant>.png`) when the sweep has variants, else `learning_curves.png`."""
+    plt = _plt()
+
+    by_variant: dict[str, dict[str, list[list[dict]]]] = {}
+    for m, r in zip(members, rows, strict=True):
+        label = ", ".join(f"{k.split('.')[-1]}={m.values[k]}" for k in swept if k != "variant")
+        by_variant.setdefault(m.values.get("variant", ""), {}).setdefault(
+            label or "run", []
+        ).append(r)
+    panels = [
+        ("episode_reward", "episode reward"),
+        ("dist_x", "final |dx| (m)"),
+        ("dist_y", "final |dy| (m)"),
+        ("dist_z", "final |dz| (m)"),
+    ]
+    written = []
+    for variant, curves in by_variant.items():
+        fig, axes = plt.subplots(1, 4, figsize=(18, 4))
+        for label, runs in curves.items():
+            x = np.array([r["env_steps"] for r in runs[0]])
+            for ax, (col, title) in zip(axes, panels, strict=True):
+                y = np.array([[r[col] for r in run] for run in runs], dtype=float)
+                mean = np.nanmean(y, axis=0)
+                n = np.sum(np.isfinite(y), axis=0)
+                sem = (
+                    np.nanstd(y, axis=0, ddof=1) / np.sqrt(np.maximum(n, 1)) if len(runs) > 1 else 0
+                )
+                line = ax.plot(x, mean, label=f"{label} (n={len(runs)})")[0]
+                ax.fill_between(
+                    x, mean - 1.96 * sem, mean + 1.96 * sem, color=line.get_color(), alpha=0.2
+                )
+                ax.set_title(title)
+                ax.set_xlabel("env steps per member")
+                ax.grid(alpha=0.3)
+        axes[0].legend(fontsize=7)
+        head = f"{variant}: " if variant else ""
+        fig.suptitle(f"{head}mean over seeds, shaded: 95% confidence interval")
+        fig.tight_layout()
+        name = f"learning_curves_{variant}.png" if variant else "learning_curves.png"
+        fig.savefig(out / name, dpi=110)
+        plt.close(fig)
+        written.append(out / name)
+    return written

@@ -1,0 +1,315 @@
+"""The host side of training, shared by every command-line job and benchmark.
+
+Owns: the jitted programs of a trainer (one run, or a sweep's members vmapped in one program,
+either spread over devices), their ahead-of-time compilation, the one chunk loop, the greedy
+evaluation in rounds (it reads only the actor, never the replay buffer), the per-chunk metric
+row and the `eval.json` report, the devices a config asks for, and `restore(run_dir)`, the one
+checkpoint loader (a whole training state to resume, or the policy alone).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from vicjax import checkpoint as ckpt
+from vicjax import config as vcfg
+from vicjax import parallel
+from vicjax.td3 import td3_init
+from vicjax.trainer import (
+    BIN_NAMES,
+    MASS_BINS,
+    ChunkStats,
+    EpisodeSums,
+    Hyper,
+    Trainer,
+    TrainSpec,
+    TrainState,
+    make_trainer,
+)
+
+METRIC_COLUMNS = (
+    "chunk",
+    "iteration",
+    "env_steps",
+    "wall_s",
+    "env_steps_per_s",
+    "episodes",
+    "episode_reward",
+    "success_rate",
+    "dist_x",
+    "dist_y",
+    "dist_z",
+    "final_distance_m",
+    "dropped_rate",
+    "diverged_rate",
+    *(f"success_{b}" for b in BIN_NAMES),
+    "held_rate",
+    *(f"held_{b}" for b in BIN_NAMES),
+    "overshoot_m",
+    "settle_steps",
+    "critic_loss",
+    "actor_loss",
+    "q_mean",
+)
+CHECKPOINT = Path("checkpoints") / "last.npz"
+
+
+# ---- statistics -------------------------------------------------------------------------------
+def summarise(stats: ChunkStats | EpisodeSums) -> dict[str, float]:
+    """Means over the episodes (and updates) that a chunk's or an evaluation's sums counted;
+    NaN where none. The actor loss is a mean over the delayed actor updates only."""
+    s = jax.device_get(stats)
+    e = s.episodes if isinstance(s, ChunkStats) else s
+    n = float(e.episodes)
+
+    def mean(x, count):
+        return float(x) / float(count) if float(count) > 0 else float("nan")
+
+    out = {
+        "episodes": n,
+        "episode_reward": mean(e.returns, n),
+        "success_rate": mean(e.successes, n),
+        "dist_x": mean(e.final_dist[0], n),
+        "dist_y": mean(e.final_dist[1], n),
+        "dist_z": mean(e.final_dist[2], n),
+        "final_distance_m": mean(e.final_norm, n),
+        "dropped_rate": mean(e.dropped, n),
+        "diverged_rate": mean(e.diverged, n),
+    }
+    for i, name in enumerate(BIN_NAMES):
+        out[f"success_{name}"] = mean(e.bin_successes[i], e.bin_episodes[i])
+    out["held_rate"] = mean(e.held, n)
+    for i, name in enumerate(BIN_NAMES):
+        out[f"held_{name}"] = mean(e.bin_held[i], e.bin_episodes[i])
+    out["overshoot_m"] = mean(e.overshoot, n)
+    out["settle_steps"] = mean(e.settle_steps, e.held)
+    if isinstance(s, ChunkStats):
+        u = s.learner
+        out["critic_loss"] = mean(u.critic_loss, u.updates)
+        out["actor_loss"] = mean(u.actor_loss, u.actor_updates)
+        out["q_mean"] = mean(u.q_mean, u.updates)
+    return out
+
+
+def member(tree, i: int):
+    """Member i of a stacked (vmapped) pytree."""
+    return jax.tree.map(lambda x: x[i], tree)
+
+
+def chunk_row(stats: ChunkStats, *, chunk: int, iteration: int, spec: TrainSpec, wall_s, seconds):
+    row = summarise(stats)
+    row.update(
+        chunk=chunk,
+        iteration=iteration,
+        env_steps=iteration * spec.num_envs,
+        wall_s=wall_s,
+        env_steps_per_s=spec.chunk * spec.num_envs / seconds,
+    )
+    return row
+
+
+def eval_report(sums: EpisodeSums, mass_range) -> dict:
+    """The `eval.json` fields of an evaluation: the thesis's success (within the radius at
+    some step) and the stricter held success, overall and by the mass bins that overlap the
+    run's mass range; overshoot, settling, final distance, reward, dropped and diverged."""
+    s = summarise(sums)
+    lo, hi = mass_range
+    bins = [
+        name
+        for name, (blo, bhi) in zip(BIN_NAMES, MASS_BINS, strict=True)
+        if lo <= bhi and hi >= blo and math.isfinite(s[f"success_{name}"])
+    ]
+    return {
+        "episodes": int(s["episodes"]),
+        "success_rate": s["success_rate"],
+        "success_by_mass": {name: s[f"success_{name}"] for name in bins},
+        "held_rate": s["held_rate"],
+        "held_by_mass": {name: s[f"held_{name}"] for name in bins},
+        "overshoot_m": s["overshoot_m"],
+        "settle_steps": s["settle_steps"],
+        "final_distance_m": s["final_distance_m"],
+        "final_distance_axes_m": [s["dist_x"], s["dist_y"], s["dist_z"]],
+        "episode_reward": s["episode_reward"],
+        "dropped_rate": s["dropped_rate"],
+        "diverged_rate": s["diverged_rate"],
+    }
+
+
+# ---- programs ---------------------------------------------------------------------------------
+class Programs:
+    """The jitted entry points of one trainer: init, chunk (its input donated) and evaluate.
+    members=True vmaps them over a leading member axis (a sweep: keys and Hyper stacked, one
+    program for all members); `sharding` spreads that axis (or, for one run, the environment
+    batch, see `place`) over devices."""
+
+    def __init__(self, trainer: Trainer, members: bool = False, sharding=None):
+        self.trainer = trainer
+        self.members = members
+        self.sharding = sharding
+        self.compile_s = None
+        self._compiled = {}
+        init, chunk, evaluate = trainer.init, trainer.chunk, trainer.evaluate
+        out = {}
+        if members:
+            init, chunk, evaluate = jax.vmap(init), jax.vmap(chunk), jax.vmap(evaluate)
+            if sharding is not None:
+                out = {"out_shardings": sharding}
+        self.init = jax.jit(init, **out)
+        self.chunk = jax.jit(chunk, donate_argnums=0, **out)
+        self.evaluate = jax.jit(evaluate, **out)
+
+    @property
+    def spec(self) -> TrainSpec:
+        return self.trainer.spec
+
+    def place(self, ts: TrainState) -> TrainState:
+        """A single run's state laid out over its mesh: environments split, the learner
+        replicated (unchanged without a mesh, and for sweeps, whose outputs are placed)."""
+        split = self.sharding
+        if split is None or self.members:
+            return ts
+        rep = parallel.replicated(split.mesh)
+        learner = jax.device_put(ts._replace(env=None), rep)
+        return learner._replace(env=jax.device_put(ts.env, split))
+
+    def compile(self, key, hyper: Hyper) -> Programs:
+        """These programs compiled ahead of time for (key, hyper)'s shapes (no execution),
+        once per shapes; `compile_s` says how long it took. Threads can compile several at
+        once (compilation is CPU work)."""
+        sig = (jax.tree.structure((key, hyper)),) + tuple(
+            (jnp.shape(x), jnp.result_type(x)) for x in jax.tree.leaves((key, hyper))
+        )
+        if sig not in self._compiled:
+            self._compiled[sig] = self._compile(key, hyper)
+        return self._compiled[sig]
+
+    def _compile(self, key, hyper: Hyper) -> Programs:
+        t0 = time.perf_counter()
+        ts = jax.eval_shape(self.init, key, hyper)
+        if self.sharding is not None:
+            ts = jax.tree.map(
+                lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=self.sharding), ts
+            )
+        new = object.__new__(Programs)
+        new.__dict__.update(self.__dict__)
+        new.init = self.init.lower(key, hyper).compile()
+        new.chunk = self.chunk.lower(ts, hyper).compile()
+        new.evaluate = self.evaluate.lower(ts.td3.actor, key, hyper).compile()
+        new.compile_s = time.perf_counter() - t0
+        return new
+
+
+_PROGRAMS: dict = {}
+
+
+def programs(spec: TrainSpec, devices: int = 1) -> Programs:
+    """One run's programs for `spec` spread over `devices` (train.devices), made once per
+    process: runs with equal specs (a test suite's, an evaluation after training) share them."""
+    key = (spec, devices)
+    if key not in _PROGRAMS:
+        m = device_mesh(spec, devices)
+        trainer = make_trainer(spec, batch_sharding=None if m is None else parallel.leading(m))
+        _PROGRAMS[key] = Programs(trainer, sharding=None if m is None else parallel.leading(m))
+    return _PROGRAMS[key]
+
+
+def device_mesh(spec: TrainSpec, devices: int):
+    """The mesh `train.devices` asks for, or None for one device; refuses what the machine or
+    the batch sizes cannot meet (a ConfigError naming the field)."""
+    try:
+        found = parallel.resolve(devices)
+    except parallel.DeviceError as err:
+        raise vcfg.ConfigError(str(err)) from None
+    if len(found) == 1:
+        return None
+    n = len(found)
+    for field, v in (("env.num_envs", spec.num_envs), ("td3.batch_size", spec.batch_size)):
+        if v % n:
+            raise vcfg.ConfigError(
+                f"{field} ({v}) must be a multiple of the {n} devices of train.devices"
+            )
+    return parallel.mesh(found, "envs")
+
+
+# ---- the chunk loop and evaluation -------------------------------------------------------------
+class Chunk(NamedTuple):
+    index: int
+    state: TrainState
+    stats: ChunkStats
+    seconds: float  # this chunk's wall time (the first includes compilation unless AOT)
+
+
+def chunks(progs: Programs, ts: TrainState, hyper: Hyper, start: int, stop: int) -> Iterator[Chunk]:
+    """The one chunk loop: runs chunks start..stop-1 and yields each when its statistics are
+    on the host (the caller logs, checkpoints and evaluates between chunks)."""
+    for c in range(start, stop):
+        t0 = time.perf_counter()
+        ts, stats = progs.chunk(ts, hyper)
+        stats = jax.device_get(stats)
+        yield Chunk(c, ts, stats, time.perf_counter() - t0)
+
+
+def n_chunks(spec: TrainSpec, iterations: int) -> int:
+    return math.ceil(iterations / spec.chunk)
+
+
+def evaluate(progs: Programs, actor, hyper: Hyper, key, episodes: int) -> EpisodeSums:
+    """Greedy first episodes from fresh resets, in rounds of num_envs until at least
+    `episodes` are counted; for a sweep, `key` is one key per member."""
+    rounds = math.ceil(episodes / progs.spec.num_envs)
+    if progs.members:
+        keys = jax.vmap(lambda k: jax.random.split(k, rounds), out_axes=1)(key)
+    else:
+        keys = jax.random.split(key, rounds)
+    total = None
+    for k in keys:
+        sums = jax.device_get(progs.evaluate(actor, k, hyper).sums)
+        total = sums if total is None else jax.tree.map(lambda a, b: a + b, total, sums)
+    return total
+
+
+def run_keys(seed: int):
+    """(init key, evaluation key) of a run's seed: the same split everywhere."""
+    k_init, k_eval = jax.random.split(jax.random.PRNGKey(seed))
+    return k_init, k_eval
+
+
+# ---- restoring a run ---------------------------------------------------------------------------
+@dataclasses.dataclass(frozen=True)
+class Restored:
+    config: vcfg.Config
+    checkpoint: Path
+    meta: dict
+    actor: Any  # the policy's parameters
+    state: TrainState | None = None  # the whole training state (whole=True)
+
+
+def checkpoint_path(run_dir: Path) -> Path:
+    return Path(run_dir) / CHECKPOINT
+
+
+def restore(run_dir, checkpoint=None, *, whole: bool = False) -> Restored:
+    """A run folder's config and checkpoint (default its last): the policy alone, or with
+    whole=True the entire training state to continue from. ConfigError / CheckpointError
+    name what is wrong."""
+    run_dir = Path(run_dir)
+    cfg = vcfg.load(run_dir / "config.toml")
+    path = Path(checkpoint) if checkpoint else checkpoint_path(run_dir)
+    spec, hyper = cfg.spec(), cfg.hyper()
+    k_init, _ = run_keys(cfg.train.seed)
+    if whole:
+        template = jax.eval_shape(programs(spec, cfg.train.devices).init, k_init, hyper)
+        ts, meta = ckpt.load(path, template)
+        ts = jax.tree.map(jnp.asarray, ts)
+        return Restored(cfg, path, meta, ts.td3.actor, ts)
+    template = jax.eval_shape(lambda k: td3_init(k, spec.td3).actor, k_init)
+    actor, meta = ckpt.load(path, template, prefix="td3.actor")
+    return Restored(cfg, path, meta, jax.tree.map(jnp.asarray, actor))
