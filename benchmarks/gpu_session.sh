@@ -5,6 +5,8 @@
 #   bash benchmarks/gpu_session.sh study         # the thesis study (one sweep command)
 #   bash benchmarks/gpu_session.sh perf          # sweep scaling, train throughput, time to 95%
 #   bash benchmarks/gpu_session.sh cache         # time to 95% twice: what the compile cache saves
+#   bash benchmarks/gpu_session.sh lift-video    # train lift_vic, evaluate it, render its GIF,
+#                                                # then training throughput at 4096 envs
 set -u
 out=${OUT:-results/gpu}
 mkdir -p "$out"
@@ -13,6 +15,18 @@ nvidia-smi --query-gpu=name,memory.total --format=csv | tee -a "$out/gpu.txt"
 date -u | tee -a "$out/gpu.txt"
 quiet() { grep -v -i warp; }
 case "${1:-bench-train}" in
+lift-video)
+    # the README's GIF and curves: a trained lift, rendered with the GPU's EGL
+    timeout 300 python3 -m vicjax.train --config experiments/lift_vic.toml --out /tmp/lift \
+        2>&1 | quiet | tee "$out/train_lift.log" | grep -v "^\[" ; tail -3 "$out/train_lift.log"
+    MUJOCO_GL=egl timeout 120 python3 -m vicjax.evaluate /tmp/lift --episodes 4096 --video \
+        --video-episodes 2 --out /tmp/lift_eval 2>&1 | quiet
+    cp /tmp/lift/metrics.csv /tmp/lift/curves.png "$out/" 2>/dev/null
+    cp /tmp/lift_eval/eval.json /tmp/lift_eval/episodes.gif /tmp/lift_eval/stiffness.png \
+        "$out/" 2>/dev/null
+    timeout 200 python3 benchmarks/train_throughput.py --envs 4096 \
+        --out "$out/train_throughput.json" 2>&1 | quiet | tail -4
+    ;;
 bench-train)
     timeout 230 python3 benchmarks/env_throughput.py --envs 1024 4096 16384 \
         --interface torque admittance --out "$out/env_throughput.json" 2>&1 | quiet \

@@ -153,3 +153,24 @@ def smoke_run(tmp_path_factory):
         code = train.main(["--config", str(SMOKE), "--out", str(out)])
     assert code == 0, buf.getvalue()
     return out, buf.getvalue()
+
+
+def render_unavailable() -> str | None:
+    """Why no headless OpenGL backend renders here (None when one does); under
+    VICJAX_REQUIRE_RENDER=1 (CI, which installs one) its absence fails the test instead."""
+    from vicjax import render
+
+    try:
+        render.choose_backend()
+    except render.RenderUnavailable as err:
+        if os.environ.get("VICJAX_REQUIRE_RENDER") == "1":
+            pytest.fail(f"VICJAX_REQUIRE_RENDER=1 but no OpenGL backend renders: {err}")
+        return str(err)
+    return None
+
+
+def require_render():
+    """Skips the calling test where no headless OpenGL backend can exist."""
+    why = render_unavailable()
+    if why:
+        pytest.skip(f"no headless OpenGL backend on this machine: {why}")

@@ -27,6 +27,9 @@ from brax.training.agents.sac import networks as sac_networks
 import vicjax.brax_env  # registers the environments
 from vicjax import env as vic_env
 
+# one worker compiles this module's programs once (pytest-xdist --dist loadgroup)
+pytestmark = pytest.mark.xdist_group("brax")
+
 # Tiny: 2 physics steps per control step. vicjax's own episode_steps (1) is SHORTER than the
 # Brax time limit (2): an adapter that still applied its own limit would end episodes at step 1.
 TINY = dict(control_dt=0.004, episode_steps=1)

@@ -16,6 +16,9 @@ from vicjax import env as E
 ROOT = Path(__file__).resolve().parents[1]
 N = 4
 
+# one worker compiles this module's programs once (pytest-xdist --dist loadgroup)
+pytestmark = pytest.mark.xdist_group("env")
+
 
 @functools.cache
 def _env(phase="lift", interface="admittance", obs="rich", control_dt=0.04):
@@ -178,15 +181,17 @@ def test_heavier_cube_ends_lower_in_the_torque_interface():
 
 
 def test_approach_phase_goal_is_the_cube():
-    env, reset, step = _env(phase="approach", control_dt=0.1)
+    """The approach starts with the gripper open above the table and the cube's grasp point
+    as its goal (stepping the approach is covered by the pick test, which runs whole approach
+    episodes: one program fewer to compile here)."""
+    env, reset, _ = _env(phase="approach", control_dt=0.1)
     p = _params(env)
     s = reset(jax.random.PRNGKey(6), p)
     cube = s.data.qpos[:, env.robot.cube_qpos[:3]]
     np.testing.assert_allclose(s.goal, cube, atol=1e-6)
     assert np.all(s.data.qpos[:, env.robot.finger_qpos] > 0.04)  # gripper open
-    s = step(s, jnp.zeros((N, 3)), p)
-    assert not np.any(s.metrics.dropped)
-    assert np.all(np.isfinite(s.obs))
+    tcp = jax.vmap(lambda q: E.kinematics.tcp_pose(q)[0])(s.data.qpos[:, env.robot.arm_qpos])
+    assert np.all(np.asarray(tcp[:, 2]) >= E.UPPER_LOW[2] - 1e-3)  # above the table
 
 
 @pytest.mark.parametrize(

@@ -12,6 +12,9 @@ from vicjax import env as E
 
 GOAL = (0.45, 0.0, 0.2)
 
+# one worker compiles this module's programs once (pytest-xdist --dist loadgroup)
+pytestmark = pytest.mark.xdist_group("env")
+
 
 @pytest.mark.parametrize("interface, control_dt", [("admittance", 0.04), ("torque", 0.1)])
 def test_4kg_cube_held_for_two_seconds(interface, control_dt):

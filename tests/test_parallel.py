@@ -19,7 +19,7 @@ SMOKE = ROOT / "experiments" / "smoke.toml"
 SMOKE_SWEEP = ROOT / "experiments" / "smoke_sweep.toml"
 
 
-@pytest.mark.xdist_group("smoke")
+@pytest.mark.xdist_group("sweep")
 def test_sharded_sweep_and_training_equal_unsharded(tmp_path):
     """A sweep's members and a run's environments spread over four devices equal the run on
     one device: catches shardings that change the arithmetic (gradients not averaged over

@@ -8,7 +8,7 @@ import pytest
 from vicjax import config as vcfg
 from vicjax import pick
 
-from conftest import SMOKE
+from conftest import SMOKE, render_unavailable
 
 pytestmark = pytest.mark.xdist_group("smoke")
 
@@ -36,10 +36,10 @@ def test_pick_chains_stages_and_reports_by_mass(tmp_path, capsys, smoke_run):
     assert not (a / "pick.json").exists() and not (lift / "pick.json").exists()
 
     out = tmp_path / "pick.json"
-    assert (
-        pick.main(["--approach", str(a), "--lift", str(lift), "--episodes", "6", "--out", str(out)])
-        == 0
-    )
+    argv = ["--approach", str(a), "--lift", str(lift), "--episodes", "6", "--out", str(out)]
+    video = render_unavailable() is None  # the video where this machine can render
+    assert pick.main([*argv, "--video", "--video-episodes", "1"] if video else argv) == 0
+    assert out.with_suffix(".mp4").exists() == video
     res = json.loads(out.read_text())
     assert res["episodes"] == 6
     assert sum(b["episodes"] for b in res["success_by_mass"].values()) == 6
@@ -47,6 +47,8 @@ def test_pick_chains_stages_and_reports_by_mass(tmp_path, capsys, smoke_run):
         assert 0.0 <= res[f"{k}_success_rate"] <= 1.0
     assert res["full_success_rate"] <= min(res["grasp_success_rate"], res["lift_success_rate"])
     assert res["grasp_success_rate"] <= res["approach_success_rate"]
+    # whole approach episodes ran: the arm ended somewhere finite, near the workspace
+    assert np.isfinite(res["mean_lateral_offset_m"]) and res["mean_lateral_offset_m"] < 1.0
 
 
 def test_pick_stage_logic():

@@ -15,6 +15,9 @@ from vicjax._mjx import mjx
 
 from conftest import Q_HOME, SPEC_COM, SPEC_MASS, dh_frames, random_q
 
+# one worker compiles this module's programs once (pytest-xdist --dist loadgroup)
+pytestmark = pytest.mark.xdist_group("robot")
+
 ASSETS = Path(__file__).resolve().parents[1] / "assets"
 
 

@@ -12,7 +12,7 @@ from vicjax import runner, sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "experiments" / "smoke_sweep.toml"
-pytestmark = pytest.mark.xdist_group("smoke")
+pytestmark = pytest.mark.xdist_group("sweep")
 
 
 def test_grid_expands_as_written():

@@ -192,6 +192,7 @@ def test_evaluate_cli_writes_eval_and_plots(smoke_run, tmp_path, capsys):
     out, _ = smoke_run
     dest = tmp_path / "eval"
     assert evaluate.main([str(out), "--episodes", "8", "--out", str(dest)]) == 0
+    assert not (dest / "episodes.mp4").exists()  # only with --video
     ev = json.loads((dest / "eval.json").read_text())
     assert ev["episodes"] == 8 and ev["iteration"] == 40
     assert set(ev["success_by_mass"]) <= {"1_2kg", "2_3kg", "3_4kg"}
@@ -206,3 +207,24 @@ def test_evaluate_cli_writes_eval_and_plots(smoke_run, tmp_path, capsys):
     capsys.readouterr()
     assert evaluate.main([str(tmp_path / "none")]) == 2
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
+
+
+def test_evaluate_video_renders_the_evaluated_episodes(smoke_run, tmp_path):
+    """`--video` writes an MP4 (and a GIF) of the evaluation's own episodes: one frame for
+    the reset state and one per step of each first episode. Catches frames from the wrong
+    mask (steps after an episode ended) and a video of other states than those evaluated."""
+    import imageio.v3 as iio
+
+    from vicjax import evaluate
+
+    from conftest import require_render
+
+    require_render()
+    out, _ = smoke_run
+    dest = tmp_path / "video"
+    args = [str(out), "--episodes", "8", "--out", str(dest), "--video", "--video-episodes", "2"]
+    assert evaluate.main(args) == 0
+    frames = list(iio.imiter(dest / "episodes.mp4"))
+    # the smoke episodes last at most episode_steps = 10 steps: 2 to 22 frames in all
+    assert 2 <= len(frames) <= 22 and frames[0].std() > 10
+    assert (dest / "episodes.gif").stat().st_size > 1000

@@ -1,11 +1,14 @@
-"""`python -m vicjax.evaluate RUN_DIR [--episodes N] [--checkpoint PATH] [--out DIR]`
+"""`python -m vicjax.evaluate RUN_DIR [--episodes N] [--checkpoint PATH] [--out DIR] [--video]`
 
 Re-evaluates a run's checkpoint (its policy alone) with the greedy policy and writes the same
 `eval.json` as training does (success overall and by mass bin, final distance), plus the
 stiffness the policy chose per axis (mean per mass bin), a PNG of five episodes' TCP
 trajectories against their goals (the thesis's Figure 5.9), a PNG of the per-axis distance to
 the goal over each episode and a PNG of the chosen stiffness against time for light and heavy
-cubes. Exits 2 with one line on a bad run folder or checkpoint.
+cubes. `--video` renders a few of those greedy episodes with MuJoCo's offscreen renderer from
+the very states the evaluation produced (`episodes.mp4`, and `episodes.gif` for READMEs), the
+goal marked, the cube's mass and the chosen stiffness per axis in a side panel. Exits 2 with
+one line on a bad run folder or checkpoint.
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ import numpy as np
 
 from vicjax import checkpoint as ckpt
 from vicjax import config as vcfg
-from vicjax import plots, runner
+from vicjax import plots, render, runner
 from vicjax.trainer import BIN_NAMES, Evaluation, mass_bins
 
 
@@ -45,6 +48,8 @@ def main(argv=None) -> int:
     ap.add_argument("--episodes", type=int, default=None)
     ap.add_argument("--checkpoint", default=None, help="default: RUN_DIR/checkpoints/last.npz")
     ap.add_argument("--out", default=None, help="where eval.json and the PNGs go (default RUN_DIR)")
+    ap.add_argument("--video", action="store_true", help="render episodes.mp4 and episodes.gif")
+    ap.add_argument("--video-episodes", type=int, default=3, help="episodes in the video")
     args = ap.parse_args(argv)
     try:
         if args.episodes is not None and args.episodes < 1:
@@ -71,10 +76,24 @@ def main(argv=None) -> int:
         stiffness_by_mass_n_per_m=stiffness_by_mass(ev),
     )
     (out / "eval.json").write_text(json.dumps(result, indent=2) + "\n")
-    pngs = plots.episodes(ev, out=out, dt=spec.env.control_dt)
+    written = [p.name for p in plots.episodes(ev, out=out, dt=spec.env.control_dt)]
+    if args.video:
+        try:
+            video = render.evaluation_video(
+                progs.trainer.env.robot.mj_model, ev, spec.env.control_dt, out / "episodes.mp4",
+                out / "episodes.gif", episodes=args.video_episodes,
+            )  # fmt: skip
+        except render.RenderUnavailable as err:
+            print(f"error: --video: {err}", file=sys.stderr)
+            return 2
+        written += ["episodes.mp4", "episodes.gif"]
+        print(
+            f"video: {video['frames']} frames of {video['episodes']} episodes, "
+            f"{video['width']}x{video['height']}, {video['seconds']:.1f} s ({video['backend']})"
+        )
     print(
-        f"success {result['success_rate']:.3f} over {result['episodes']} episodes; "
-        f"wrote {out / 'eval.json'}, {', '.join(p.name for p in pngs)}"
+        f"success {result['success_rate']:.3f} (held {result['held_rate']:.3f}) over "
+        f"{result['episodes']} episodes; wrote {out / 'eval.json'}, {', '.join(written)}"
     )
     return 0
 

@@ -1,4 +1,4 @@
-"""`python -m vicjax.pick --approach RUN_DIR --lift RUN_DIR [--episodes N] [--out FILE]`
+"""`python -m vicjax.pick --approach RUN_DIR --lift RUN_DIR [--episodes N] [--out FILE] [--video]`
 
 The full pick: a trained approach policy brings the open gripper to the cube, a scripted grasp
 closes it there, and a trained lift policy lifts the cube to the lift goal. Reports full-task
@@ -14,6 +14,9 @@ The scripted grasp succeeds where the approach ended successfully (within its su
 the grasp point) with the TCP laterally inside the fingers' clearance around the cube (an open
 finger's travel minus the cube's half size): then the cube is grasped at rest where the
 approach found it, the fingers squeezing, and the lift episode starts from there.
+
+`--video` renders the first few whole picks (approach, then the lift where the grasp
+succeeded) from the states the pick produced, next to `pick.json` as `.mp4` and `.gif`.
 """
 
 from __future__ import annotations
@@ -29,7 +32,7 @@ import jax.numpy as jnp
 
 from vicjax import checkpoint as ckpt
 from vicjax import config as vcfg
-from vicjax import runner
+from vicjax import render, runner
 from vicjax.td3 import td3_act
 from vicjax.trainer import BIN_NAMES, Hyper, Trainer, first_episodes, make_trainer, mass_bins
 
@@ -48,9 +51,14 @@ def load_policy(run_dir: Path, num_envs: int) -> Policy:
 
 
 def _greedy(env, state, actor, params):
-    """(success, TCP position where each first episode ended (B, 3))."""
-    ep = first_episodes(env, lambda o: td3_act(actor, o), state, params)
-    return ep.end.success, env.obs_position(ep.final_obs)
+    """(success, TCP position where each first episode ended (B, 3), the Episode with its
+    frames)."""
+
+    def record(s, action, nxt):
+        return env.frames(nxt, action, params)
+
+    ep = first_episodes(env, lambda o: td3_act(actor, o), state, params, record)
+    return ep.end.success, env.obs_position(ep.final_obs), ep
 
 
 def make_pick(approach: Trainer, lift: Trainer):
@@ -64,12 +72,19 @@ def make_pick(approach: Trainer, lift: Trainer):
         s_l = env_l.reset(k_l, hyper_l.env)
         s_a = env_a.reset(k_a, hyper_a.env)._replace(mass=s_l.mass)
         cube = s_a.goal
-        ok_a, tcp = _greedy(env_a, s_a, actor_a, hyper_a.env)
+        ok_a, tcp, ep_a = _greedy(env_a, s_a, actor_a, hyper_a.env)
         lateral = jnp.linalg.norm((tcp - cube)[:, :2], axis=-1)
         grasped = ok_a & (lateral <= clearance)
         s_l = env_l.grasp_at(s_l, cube)
-        ok_l, _ = _greedy(env_l, s_l, actor_l, hyper_l.env)
-        return {
+        ok_l, _, ep_l = _greedy(env_l, s_l, actor_l, hyper_l.env)
+        frames = {  # both stages one after the other, for the video: (T_a + T_l, B, ...)
+            "qpos": jnp.concatenate([ep_a.record.qpos, ep_l.record.qpos]),
+            "stiffness": jnp.concatenate([ep_a.record.stiffness, ep_l.record.stiffness]),
+            "valid": jnp.concatenate([ep_a.live, ep_l.live & grasped[None]]),
+            "goal_a": s_a.goal,
+            "goal_l": s_l.goal,
+        }
+        return frames, {
             "mass": s_l.mass,
             "approach": ok_a,
             "grasp": grasped,
@@ -112,6 +127,8 @@ def main(argv=None) -> int:
     ap.add_argument("--episodes", type=int, default=1024)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=None, help="JSON file (default LIFT_RUN/pick.json)")
+    ap.add_argument("--video", action="store_true", help="render the first episodes as MP4/GIF")
+    ap.add_argument("--video-episodes", type=int, default=3)
     args = ap.parse_args(argv)
     try:
         if args.episodes < 1:
@@ -127,7 +144,7 @@ def main(argv=None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     pick = jax.jit(make_pick(approach.trainer, lift.trainer))
-    out = pick(
+    frames, out = pick(
         jax.random.PRNGKey(args.seed), approach.actor, lift.actor, approach.hyper, lift.hyper
     )
     res = summarise(out)
@@ -140,6 +157,26 @@ def main(argv=None) -> int:
     path = Path(args.out) if args.out else Path(args.lift) / "pick.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(res, indent=2) + "\n")
+    if args.video:
+        f = jax.device_get(frames)
+        n = min(args.video_episodes, args.episodes)
+        dt = approach.trainer.spec.env.control_dt  # frames of both stages shown at this pace
+        try:
+            video = render.render_episodes(
+                lift.trainer.env.robot.mj_model,
+                f["qpos"][:, :n],
+                goals=f["goal_l"][:n],
+                masses=jax.device_get(out["mass"])[:n],
+                stiffness=f["stiffness"][:, :n],
+                valid=f["valid"][:, :n],
+                dt=dt,
+                path_mp4=path.with_suffix(".mp4"),
+                path_gif=path.with_suffix(".gif"),
+            )
+        except render.RenderUnavailable as err:
+            print(f"error: --video: {err}", file=sys.stderr)
+            return 2
+        print(f"video: {video['frames']} frames, wrote {video['path']} and {video['gif']}")
     bins = ", ".join(f"{k} {v['full']:.2f}" for k, v in res["success_by_mass"].items())
     print(
         f"full pick success {res['full_success_rate']:.3f} ({bins}); approach "
