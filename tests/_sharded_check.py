@@ -1,17 +1,21 @@
-"""Run by test_parallel.py in a subprocess with four host devices: a sharded sweep and a
-sharded training run against the same training run on one device, whose result the parent
-test computed (with the suite's own compiled programs) and passed as an .npz file. Prints
-one JSON line."""
+"""Run by test_parallel.py in a subprocess with four host devices: a sharded training run
+(the UR5 environments split over the devices) against the same run on one device, whose
+result the parent test computed with the suite's own compiled programs and passed as an .npz
+file; and a sweep's members split over the devices against the one-device program, on the
+fake environment (the member sharding is the learner's, not MuJoCo's; one MJX program fewer
+to compile). Prints one JSON line."""
 
 import json
 import sys
 
 import jax
 import numpy as np
+from fakes import FakeEnv
 
 from vicjax import checkpoint as ckpt
 from vicjax import config as vcfg
 from vicjax import runner, sweep
+from vicjax.trainer import make_trainer
 
 SMOKE_SWEEP, REFERENCE = sys.argv[1], sys.argv[2]
 assert len(jax.devices()) == 4, jax.devices()
@@ -48,13 +52,16 @@ template = jax.eval_shape(
 
 # ---- a sweep of 3 seeds over 4 devices: padded to 4, members split over the devices ---------
 over = ["train.devices=4", "sweep.seeds=[0, 1, 2]", "sweep.grid={}"]
-g = sweep.prepare(sweep.expand(vcfg.load(SMOKE_SWEEP, over)))
+spec = cfg1.spec()
+g = sweep.prepare(sweep.expand(vcfg.load(SMOKE_SWEEP, over)), env=FakeEnv(spec.env))
 assert g.padding == 1
 ts = g.progs.init(g.keys, g.hyper)
 ts, _ = g.progs.chunk(ts, g.hyper)
 leaf = jax.tree.leaves(ts.td3.actor)[0]
 assert n_devices(leaf) == 4 and leaf.shape[0] == 4
-close(runner.member(ts.td3.actor, 0), one.td3.actor)  # member 0 is seed 0
+fake_one = runner.Programs(make_trainer(spec, env=FakeEnv(spec.env)))
+ref = fake_one.chunk(fake_one.init(runner.run_keys(0)[0], cfg1.hyper()), cfg1.hyper())[0]
+close(runner.member(ts.td3.actor, 0), ref.td3.actor)  # member 0 is seed 0
 assert not np.allclose(leaf[0], leaf[1], atol=10 * LR)  # different seeds stay different
 
 # ---- the same run, its 8 environments over 4 devices, learner replicated ---------------------

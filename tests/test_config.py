@@ -110,7 +110,12 @@ def test_every_field_declares_one_role_and_its_allowed_values():
         m = f.metadata
         assert m["role"] in vcfg.ROLES, key
         # check_mass_range rules the mass range; booleans need no range
-        ruled_elsewhere = key in ("env.mass_range", "td3.reward_norm", "env.end_on_success")
+        ruled_elsewhere = key in (
+            "env.mass_range",
+            "td3.reward_norm",
+            "env.end_on_success",
+            "train.baselines",
+        )
         assert m["choices"] is not None or m["lo"] is not None or ruled_elsewhere, key
     assert set(vcfg.keys("static")) | set(vcfg.keys("traced")) | set(vcfg.keys("host")) == set(
         vcfg.fields()
@@ -133,6 +138,11 @@ def _other_value(key, v):
     return {"env.control_dt": 0.04, "env.physics_dt": 0.001}.get(key, v * 0.5 if v else 0.1)
 
 
+# Settings another value needs to validate (the thesis code's law reads K per cm, symmetric);
+# they are traced, so a static field still changes the spec alone through its own value.
+_NEEDS = {"env.law": {"env.k_range": [-12.0, 12.0], "env.k_fixed": 4.8}}
+
+
 @pytest.mark.parametrize("key", vcfg.keys("static") + vcfg.keys("traced") + vcfg.keys("host"))
 def test_role_decides_spec_hyper_and_program(key):
     """For every field: a static one changes the spec (two values, two programs), a traced
@@ -142,7 +152,7 @@ def test_role_decides_spec_hyper_and_program(key):
     receives, and a field whose role is declared but not honoured."""
     base = vcfg.load(SMOKE, ["td3.buffer_size=4096", "td3.max_grad_norm=1.0"])
     other = _other_value(key, vcfg.get(base, key))
-    changed = vcfg.with_values(base, {key: other})
+    changed = vcfg.with_values(base, {key: other, **_NEEDS.get(key, {})})
     role = vcfg.fields()[key].metadata["role"]
     same_spec = changed.spec() == base.spec()
     same_hyper = changed.hyper() == base.hyper()

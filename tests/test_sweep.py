@@ -18,7 +18,8 @@ pytestmark = pytest.mark.xdist_group("sweep")
 def test_grid_expands_as_written():
     """Catches members in the wrong order, a swept value not reaching its member's config,
     and traced keys (seed, lr, controller) splitting programs or structural ones not."""
-    members = sweep.expand(vcfg.load(SMOKE))
+    grid = 'sweep.grid={"td3.lr"=[1e-3, 3e-4], "env.controller"=["vic", "pd"]}'
+    members = sweep.expand(vcfg.load(SMOKE, [grid]))
     assert len(members) == 2 * 2 * 2
     assert [(m.seed, m.values["td3.lr"], m.values["env.controller"]) for m in members[:4]] == [
         (0, 1e-3, "vic"),
@@ -64,15 +65,15 @@ def test_member_equals_single_run_and_seeds_differ():
     member trained with another member's hyperparameters or key, or the traced controller
     index picking another law than the name."""
     members = sweep.expand(vcfg.load(SMOKE))
-    assert len(members) == 8
+    assert len(members) == 4
     (g,) = [sweep.prepare(m) for m in sweep.group(members)]
     ts = g.progs.init(g.keys, g.hyper)
     ts, _ = g.progs.chunk(ts, g.hyper)
     ts, _ = g.progs.chunk(ts, g.hyper)
-    # member 5 (seed 1, lr 1e-3, pd through the traced index), alone
-    i = 5
+    # member 3 (seed 1, pd through the traced index), alone
+    i = 3
     m = members[i]
-    assert (m.seed, m.values["td3.lr"], m.values["env.controller"]) == (1, 1e-3, "pd")
+    assert (m.seed, m.values["env.controller"]) == (1, "pd")
     single = runner.programs(m.config.spec())
     s_hyper = m.config.hyper()
     s = single.init(runner.run_keys(m.seed)[0], s_hyper)
@@ -96,12 +97,8 @@ def test_member_equals_single_run_and_seeds_differ():
     ]
     assert np.linalg.norm(flat[0] - flat[1]) < np.linalg.norm(flat[0] - flat[2]) / 20
     np.testing.assert_array_equal(ts.iteration[i], s.iteration)
-    # different seeds, same learning rate and controller: clearly different parameters
-    by_seed = {
-        mm.seed: j
-        for j, mm in enumerate(members)
-        if mm.values["td3.lr"] == 1e-3 and mm.values["env.controller"] == "vic"
-    }
+    # different seeds, same controller: clearly different parameters
+    by_seed = {mm.seed: j for j, mm in enumerate(members) if mm.values["env.controller"] == "vic"}
     a = jax.tree.leaves(jax.tree.map(lambda x: x[by_seed[0]], ts.td3.actor))[0]
     b = jax.tree.leaves(jax.tree.map(lambda x: x[by_seed[1]], ts.td3.actor))[0]
     assert not np.allclose(a, b)
@@ -114,8 +111,9 @@ def test_smoke_sweep_writes_summary_of_every_member(tmp_path):
     assert sweep.main(["--config", str(SMOKE), "--out", str(out)]) == 0
     with open(out / "summary.csv") as f:
         rows = list(csv.DictReader(f))
-    assert len(rows) == 8
-    assert {"seed", "td3.lr", "env.controller", "success_rate", "episode_reward"} <= set(rows[0])
+    assert len(rows) == 4
+    assert {"seed", "env.controller", "success_rate", "held_rate", "episode_reward"} <= set(rows[0])
+    assert {"learning_gain", "eval_best_constant_success_rate"} <= set(rows[0])
     assert all(0.0 <= float(r["eval_success_rate"]) <= 1.0 for r in rows)
-    assert len(list((out / "members").glob("member_*.csv"))) == 8
+    assert len(list((out / "members").glob("member_*.csv"))) == 4
     assert (out / "learning_curves.png").stat().st_size > 10_000

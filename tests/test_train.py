@@ -70,6 +70,10 @@ def test_smoke_run_writes_every_output(smoke_run):
     assert ev["episodes"] >= 8 and 0.0 <= ev["success_rate"] <= 1.0
     assert set(ev["success_by_mass"]) == {"1_2kg", "2_3kg", "3_4kg"}
     assert ev["final_distance_m"] > 0
+    b = ev["baselines"]  # the same episodes for learned, random and the best constant
+    assert b["episodes"] == ev["episodes"] and b["learned"]["success"] == ev["success_rate"]
+    assert len(b["best_constant"]["stiffness_n_per_m"]) == 3
+    assert set(b["learning_gain"]) == {"success", "held", "reward"}
     assert not list(out.rglob("*.tmp"))  # atomic writes leave no temporaries
     assert (out / "curves.png").stat().st_size > 10_000
 
@@ -89,6 +93,7 @@ def test_kill_after_checkpoint_and_resume_equals_uninterrupted(tmp_path, smoke_r
     bitwise: catches a checkpoint that misses part of the state (key, replay position,
     iteration), metrics rows duplicated or lost on resume, and a non-atomic checkpoint."""
     extra = ["--set", "train.iterations=80", "--set", "train.checkpoint_every=1"]
+    extra += ["--set", "train.baselines=false"]  # the final evaluation is compared, not them
     full = tmp_path / "full"
     assert vtrain.main(["--config", SMOKE, "--out", str(full), *extra]) == 0
 

@@ -7,12 +7,11 @@ observations also carry the step count t, so a stored transition shows which epi
 successor came from.
 """
 
-from typing import NamedTuple
-
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from fakes import FakeEnv
 
 from vicjax import env as E
 from vicjax import runner
@@ -22,51 +21,6 @@ from vicjax.trainer import Hyper, TrainSpec, make_trainer
 T = 4  # episode_steps
 B = 2  # environments
 ITERS = 12
-
-
-class FakeState(NamedTuple):
-    key: jax.Array
-    uid: jax.Array  # the episode's random id in [0, 1)
-    t: jax.Array
-    ret: jax.Array
-    obs: jax.Array
-    reward: jax.Array
-    terminated: jax.Array
-    truncated: jax.Array
-    final_obs: jax.Array
-    metrics: E.StepMetrics
-
-
-class FakeEnv(E.Environment):
-    """Episodes with uid < 0.5 terminate (succeed) at their 2nd step; the others only ever
-    reach the time limit. obs = [t, uid, 0, previous action]; reward = t + 10 uid."""
-
-    def __init__(self, cfg):
-        self.cfg = cfg
-
-    @staticmethod
-    def _obs(uid, t, action):
-        return jnp.concatenate([jnp.stack([t.astype(jnp.float32), uid, 0.0 * uid]), action])
-
-    def reset_env(self, key, params):
-        k_uid, k_next = jax.random.split(key)
-        uid = jax.random.uniform(k_uid)
-        z, f, t0 = jnp.zeros((), jnp.float32), jnp.zeros((), bool), jnp.zeros((), jnp.int32)
-        obs = self._obs(uid, t0, jnp.zeros(3))
-        m = E.StepMetrics(f, jnp.zeros(3), f, f, jnp.float32(1.5), f, z, t0)
-        return FakeState(k_next, uid, t0, z, obs, z, f, f, obs, m)
-
-    def step_env(self, state, action, params):
-        t = state.t + 1
-        reward = t.astype(jnp.float32) + 10.0 * state.uid
-        terminated = (state.uid < 0.5) & (t == 2)
-        obs = self._obs(state.uid, t, action)
-        ret = state.ret + reward
-        f = jnp.zeros((), bool)
-        m = E.StepMetrics(terminated, jnp.zeros(3), f, f, jnp.float32(1.5), terminated, ret, t)
-        return state._replace(
-            t=t, ret=ret, obs=obs, reward=reward, terminated=terminated, final_obs=obs, metrics=m
-        )
 
 
 @pytest.fixture(scope="module")
@@ -85,7 +39,7 @@ def trained():
     hyper = Hyper(td3=TD3Hparams(), env=E.EnvParams())
     ts = progs.init(jax.random.PRNGKey(0), hyper)
     ts, stats = progs.chunk(ts, hyper)
-    return spec, jax.device_get(ts), jax.device_get(stats)
+    return spec, jax.device_get(ts), jax.device_get(stats), progs, hyper
 
 
 def _replay(ts):
@@ -98,7 +52,7 @@ def test_successor_is_the_same_episodes_observation_across_resets(trained):
     """next_obs is where the step got to, never the next episode's reset observation: catches
     a trainer storing the post-reset obs as next_obs (a time limit would then bootstrap from
     an unrelated state)."""
-    _, ts, _ = trained
+    _, ts, *_ = trained
     r = _replay(ts)
     assert len(r["obs"]) == ITERS * B
     np.testing.assert_array_equal(r["next_obs"][:, 1], r["obs"][:, 1])  # same episode id
@@ -109,7 +63,7 @@ def test_successor_is_the_same_episodes_observation_across_resets(trained):
 def test_only_real_terminations_are_terminal_and_time_limits_bootstrap(trained):
     """terminated is 1 exactly where the environment terminated, 0 at every time limit:
     catches every `done` stored as terminal, and a reset that is not a new episode."""
-    _, ts, _ = trained
+    _, ts, *_ = trained
     r = _replay(ts)
     uid, t_next = r["obs"][:, 1], r["next_obs"][:, 0]
     terminal = (uid < 0.5) & (t_next == 2)
@@ -131,7 +85,7 @@ def test_update_and_actor_step_counts_are_exact(trained):
     iteration, one actor update in policy_delay; the logged actor loss is averaged over
     actor updates only. Catches an off-by-one warm-up, updates while the replay is smaller
     than a batch, and actor_loss divided by all updates (1/policy_delay of the truth)."""
-    spec, ts, stats = trained
+    spec, ts, stats, *_ = trained
     warm = spec.warmup_iterations
     assert warm == 2
     updates = (ITERS - warm) * spec.updates_per_iteration
@@ -167,3 +121,47 @@ def test_auto_reset_wrapper_truncates_and_resets():
     one = env.transition(s, jnp.zeros((B, 3)), p)
     np.testing.assert_array_equal(one.t, T)
     assert not np.any(one.truncated)
+
+
+def test_every_evaluation_policy_sees_the_same_episodes(trained):
+    """Learned, constant and random policies evaluated with one key meet the same episodes
+    (here: the same episode ids); the constant policy acts its constant, the random one
+    differs from it. Catches baselines compared on other episodes than the learned policy."""
+    *_, progs, hyper = trained
+    actor = jax.device_get(trained[1]).td3.actor
+    key = jax.random.PRNGKey(3)
+    evs = {
+        kind: jax.device_get(progs.evaluate(actor, key, hyper, runner.policy(progs, kind, a)))
+        for kind, a in ((0, None), (1, [0.5, -0.5, 0.25]), (2, None))
+    }
+    uid = [np.asarray(ev.start.qpos[:, 1]) for ev in evs.values()]
+    np.testing.assert_array_equal(uid[0], uid[1])
+    np.testing.assert_array_equal(uid[0], uid[2])
+    np.testing.assert_allclose(evs[1].frames.stiffness[0], [[0.5, -0.5, 0.25]] * B)
+    assert not np.allclose(evs[2].frames.stiffness[0], evs[1].frames.stiffness[0])
+
+
+def test_learning_gain_is_the_paired_difference_with_its_interval(trained):
+    """runner.baselines: the best constant is the best of the grid on the same episodes, and
+    the learning gain is the mean paired difference with a 1.96 sd / sqrt(n) interval.
+    Catches a gain against the worst constant, an unpaired interval, or a grid of one."""
+    *_, progs, hyper = trained
+    actor = jax.device_get(trained[1]).td3.actor
+    key = jax.random.PRNGKey(4)
+    b = runner.baselines(progs, actor, hyper, key, 8, grid=2)
+    assert b["episodes"] == 8 and b["best_constant"]["grid_per_axis"] == 2
+    # the fake environment's outcome does not depend on the action: every constant ties,
+    # the first of the grid is kept, and the gain is exactly zero with a zero-width interval
+    assert b["best_constant"]["action"] == [-1.0, -1.0, -1.0]
+    for k in ("success", "held", "reward"):
+        assert b["learning_gain"][k]["mean"] == pytest.approx(0.0)
+        lo, hi = b["learning_gain"][k]["ci95"]
+        assert lo == pytest.approx(0.0) and hi == pytest.approx(0.0)
+    assert b["learned"]["success"] == b["random"]["success"] == b["best_constant"]["success"]
+    a = np.array([1.0, 0.0, 1.0, 1.0])
+    g = runner._paired_gain(a, np.array([0.0, 0.0, 1.0, 0.0]))
+    d = np.array([1.0, 0.0, 0.0, 1.0])
+    half = 1.96 * d.std(ddof=1) / 2.0
+    assert g["mean"] == pytest.approx(0.5) and g["ci95"] == pytest.approx([0.5 - half, 0.5 + half])
+    assert runner._lexi_greater(np.array([[0.5], [0.1]]), np.array([[0.5], [0.0]]))[0]
+    assert not runner._lexi_greater(np.array([[0.4], [0.9]]), np.array([[0.5], [0.0]]))[0]

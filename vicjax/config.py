@@ -46,6 +46,14 @@ def _f(default, role, lo=None, hi=None, *, lo_open=False, hi_open=False, choices
 
 
 INF = math.inf
+# The K_a term of the thesis code's admittance (env.law = "thesis_code", SPEC 2b): "as_written"
+# takes each phase's sign from its listing (the lift subtracts K_a (x_d - x_m), the approach adds
+# it); "restoring" adds it in both (Eq. 3.2's sign: the spring pulls toward the goal).
+K_AD_SIGNS = ("as_written", "restoring")
+# |K| per cm beyond which a thesis_code stiffness is taken for N/m written in the wrong law:
+# the code used +-12 (lift), +-6 (approach), +-60 (pd lift), 4.8 (fixed); at the lift's
+# t = 0.2 s its settled error map e <- e - (t^2 / M_d) (K - 1) e already diverges at K ~ 151.
+CODE_K_LIMIT = 150.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -56,18 +64,51 @@ class EnvSection:
     obs: str = _f("thesis", "static", choices=vic_env.OBS_MODES)
     goal: str = _f("thesis", "static", choices=vic_env.GOAL_MODES)
     num_envs: int = _f(16, "static", 1, 1 << 20)
-    control_dt: float = _f(0.2, "static", 0.0, 2.0, lo_open=True, doc="s; thesis 0.2 lift, 0.5")
+    control_dt: float = _f(
+        0.2, "static", 0.0, 2.0, lo_open=True,
+        doc="s, the move time: the law's dt (the code's t) and the servo ramp's duration; the "
+        "period is control_dt + settle_dt; thesis 0.2 lift, 0.5 approach",
+    )  # fmt: skip
     physics_dt: float = _f(0.002, "static", 1e-4, 0.02)
     episode_steps: int = _f(50, "static", 1, 10_000)
     ik_iters: int = _f(8, "static", 1, 100)
+    law: str = _f(
+        "thesis_text", "static", choices=dyn.LAWS,
+        doc="the admittance law: the thesis's equations in SI (SPEC 2) or its code (SPEC 2b)",
+    )  # fmt: skip
+    servo: str = _f(
+        "plain", "static", choices=robot.SERVOS,
+        doc="arm joint servos: plain (sag under the arm's weight) or gravcomp (g(q) added)",
+    )  # fmt: skip
+    settle_dt: float = _f(
+        0.0, "static", 0.0, 2.0,
+        doc="s the joint target is held after the move, before the next observation; the "
+        "period is control_dt + settle_dt (thesis code: 0.5 s - t)",
+    )  # fmt: skip
     mass_range: tuple[float, float] = _f((1.0, 4.0), "traced", doc="kg")
-    k_range: tuple[float, float] = _f((-1200.0, 1200.0), "traced", -1e5, 1e5, doc="N/m at -1, +1")
-    k_fixed: float = _f(480.0, "traced", -1e5, 1e5)
-    k_rot: float = _f(50.0, "traced", 0.0, 1e4)
-    xi: float = _f(10.0, "traced", 0.0, 100.0)
-    m_d: float = _f(3.0, "traced", 0.0, 1e3, lo_open=True)
-    k_ad: float = _f(1.0, "traced", 0.0, 1e5)
-    d_max: float = _f(0.2, "traced", 0.0, 1.0, lo_open=True)
+    # The law's constants. thesis_code reads them in the code's units: positions in cm, so K
+    # and K_a are per cm (x 100 for N/m) while D = xi K and D_a = xi K_a act on m/s.
+    k_range: tuple[float, float] = _f(
+        (-1200.0, 1200.0), "traced", -1e5, 1e5,
+        doc="K at action -1, +1 of vic and pd: N/m; thesis_code: per cm and symmetric, K = k a "
+        "(code: +-12 lift, +-6 approach, +-60 pd lift)",
+    )  # fmt: skip
+    k_fixed: float = _f(480.0, "traced", -1e5, 1e5, doc="fixed's K: N/m; thesis_code per cm (4.8)")
+    k_rot: float = _f(
+        50.0, "traced", 0.0, 1e4, doc="rotational K (never reaches thesis_code's p_c)"
+    )
+    xi: float = _f(10.0, "traced", 0.0, 100.0, doc="D = xi K, D_ad = xi K_ad (the code's eps)")
+    m_d: float = _f(3.0, "traced", 0.0, 1e3, lo_open=True, doc="admittance inertia M_d")
+    k_ad: float = _f(1.0, "traced", 0.0, 1e5, doc="admittance K_ad: N/m; thesis_code per cm (K_a)")
+    k_ad_sign: str = _f(
+        "as_written", "traced", choices=K_AD_SIGNS,
+        doc="thesis_code's K_a term: the listings' per-phase sign, or restoring in both",
+    )  # fmt: skip
+    d_max: float = _f(0.2, "traced", 0.0, 1.0, lo_open=True, doc="m, per-axis step clip")
+    payload_comp: float = _f(
+        0.0, "traced", 0.0, 2.0,
+        doc="fraction of the held cube's weight the servos feed forward (1: the true mass)",
+    )  # fmt: skip
     success_dist: float = _f(0.035, "traced", 0.0, 0.5, doc="m; thesis 0.035 lift, 0.025")
     axis_tol: float = _f(0.01, "traced", 0.0, 0.5, doc="m; thesis 0.01 lift, 0.005 approach")
     drop_dist: float = _f(0.03, "traced", 0.0, 0.5, lo_open=True)
@@ -104,6 +145,10 @@ class TrainSection:
     # devices a run spreads over (0: every visible one): a single run shards its environment
     # batch (learner replicated, gradients averaged); a sweep shards its members
     devices: int = _f(1, "host", 0, 4096)
+    # the final evaluation's baselines on the same episodes: random actions and the best
+    # constant action on a grid of baseline_grid values per axis (baseline_grid^3 rounds)
+    baselines: bool = _f(True, "host")
+    baseline_grid: int = _f(3, "host", 2, 11)
 
 
 SECTIONS = {"env": EnvSection, "td3": TD3Section, "train": TrainSection}
@@ -130,6 +175,9 @@ class Config:
             physics_dt=e.physics_dt,
             episode_steps=e.episode_steps,
             ik_iters=e.ik_iters,
+            law=e.law,
+            servo=e.servo,
+            settle_dt=e.settle_dt,
         )
         td3 = TD3Config(
             obs_dim=env.obs_dim,
@@ -163,8 +211,26 @@ class Config:
             k_ad=e.k_ad,
             d_max=e.d_max,
         )
+        # The code's law from the same fields in its units (SPEC 2b); what the config does not
+        # expose (the box, the 0.01 step scale, g) is the listings' for this phase. Both
+        # parameter sets are built whatever env.law is; the interface reads its own.
+        base = dyn.thesis_code_params(e.phase)
+        code = base._replace(
+            k_high=e.k_range[1],  # symmetric under thesis_code (checked): K = k_high a
+            k_pd_high=e.k_range[1],
+            k_fixed=e.k_fixed,
+            k_rot=e.k_rot,
+            eps=e.xi,
+            k_a=e.k_ad,
+            k_a_sign=base.k_a_sign if e.k_ad_sign == "as_written" else 1.0,
+            m_d=e.m_d,
+            t=e.control_dt,  # the move time; the env reads it from its static config
+            step_clip=e.d_max,
+        )
         env = vic_env.EnvParams(
             law=law,
+            code=code,
+            payload_comp=e.payload_comp,
             mass_low=e.mass_range[0],
             mass_high=e.mass_range[1],
             success_dist=e.success_dist,
@@ -296,6 +362,13 @@ def _check_rules(cfg: Config) -> None:
         raise ConfigError(
             f"env.k_range must be [low, high] with low <= high, got {list(e.k_range)}"
         )
+    if e.law == "thesis_code":
+        _check_code_stiffness(e)
+    if e.payload_comp > 0.0 and e.interface != "admittance":
+        raise ConfigError(
+            f"env.payload_comp ({e.payload_comp:g}) is the joint servos' payload feedforward and "
+            f"needs env.interface = 'admittance', got {e.interface!r}"
+        )
     if t.batch_size > t.buffer_size:
         raise ConfigError(
             f"td3.batch_size ({t.batch_size}) must not exceed td3.buffer_size ({t.buffer_size})"
@@ -304,6 +377,24 @@ def _check_rules(cfg: Config) -> None:
         raise ConfigError(
             f"env.num_envs ({e.num_envs}) must not exceed td3.buffer_size ({t.buffer_size})"
         )
+
+
+def _check_code_stiffness(e: EnvSection) -> None:
+    """Under env.law = "thesis_code" K is per cm and the learned range symmetric (the code's
+    K = k a); a value past CODE_K_LIMIT is N/m meant for the text law."""
+    lo, hi = e.k_range
+    if lo != -hi:
+        raise ConfigError(
+            f"env.k_range must be symmetric, [-k, k], under env.law = 'thesis_code' (the code's "
+            f"K = k a), got {list(e.k_range)}"
+        )
+    for key, v in (("env.k_range", hi), ("env.k_fixed", e.k_fixed), ("env.k_ad", e.k_ad)):
+        if abs(v) > CODE_K_LIMIT:
+            raise ConfigError(
+                f"{key} is per cm under env.law = 'thesis_code' (the code's: k_range +-12 lift, "
+                f"+-6 approach, +-60 pd lift; k_fixed 4.8; k_ad 1) and must lie within "
+                f"+-{CODE_K_LIMIT:g}, got {v:g} (N/m would be the thesis_text law's unit)"
+            )
 
 
 def validate(cfg: Config) -> Config:

@@ -15,10 +15,22 @@ API (all pure, all jittable):
   array): `step` is `step_env` plus the time limit (a truncation, never a termination) and
   the reset of finished environments; `transition` is a batched `step_env`.
 
-The task (approach or lift) and the interface (admittance or torque) are chosen once, when the
-environment is created, as two small strategy objects; `step_env` never tests their names.
-`EnvConfig` is static (shapes, counts, names); `EnvParams` holds floats and the controller
-index, all of which may be traced, so one program serves a sweep over them.
+The task (approach or lift) and the interface are chosen once, when the environment is
+created, as two small strategy objects; `step_env` never tests their names. The interfaces are
+the thesis text's admittance law (SPEC section 2, `law = "thesis_text"`), the thesis code's
+(SPEC 2b, `law = "thesis_code"`), both through the joint position servos, and the torque
+interface. `EnvConfig` is static (shapes, counts, names); `EnvParams` holds floats and the
+controller index, all of which may be traced, so one program serves a sweep over them.
+
+Timing of a control step (admittance interfaces): the law runs on the state read at the start
+of the step; the servos' joint target then moves linearly from the measured q to the IK
+solution q_c over the move time `control_dt` (the law's dt, the code's trajectory duration t),
+and is held at q_c for `settle_dt` more, so the control period is control_dt + settle_dt
+(`EnvConfig.period`); both are whole physics steps. SPEC 2b: the code published a trajectory
+lasting t and slept 0.5 s from that moment before it read the next state, so its arm had
+settled; by its listing that is settle = 0.5 s - t (0.3 s lift, 0 approach), which is what
+experiments/thesis_code uses. The torque interface has no servo to settle: its period is
+control_dt.
 """
 
 from __future__ import annotations
@@ -48,28 +60,46 @@ UPPER_LOW = (0.35, -0.15, 0.20)
 UPPER_HIGH = (0.60, 0.15, 0.40)
 MAX_JOINT_SPEED = 100.0  # rad/s; beyond it the simulation has diverged
 MASS_LIMIT = robot.MAX_CUBE_MASS  # kg; the gripper's friction margin is sized for 4 kg
+LAWS = dyn.LAWS  # ("thesis_text", "thesis_code")
+SERVOS = robot.SERVOS  # ("plain", "gravcomp")
 
 
 @dataclasses.dataclass(frozen=True)
 class EnvConfig:
     """Static environment settings: changing one recompiles. Values are checked by the
-    config module before anything is built; `UR5Env.create` checks the two facts that
-    involve several fields (the control period in whole physics steps)."""
+    config module before anything is built; `UR5Env.create` checks the facts that involve
+    several fields (`check_config`)."""
 
     phase: str = "lift"
     interface: str = "admittance"
     obs: str = "thesis"
     goal: str = "thesis"
     num_envs: int = 16
-    control_dt: float = 0.2  # s; thesis: 0.2 (lift), 0.5 (approach)
+    # s, the move time: the law's dt (Eq. 3.3's, the code's t) and the servo ramp's duration
+    # (admittance), or the period of the per-physics-step torque law; thesis 0.2 lift, 0.5
+    control_dt: float = 0.2
     physics_dt: float = 0.002  # s
     episode_steps: int = 50
     ik_iters: int = 8  # DLS iterations per control step (admittance interface)
     reset_ik_iters: int = 30  # from q_home to an episode's start pose
+    law: str = "thesis_text"  # the admittance law: the thesis's text (SPEC 2) or code (SPEC 2b)
+    servo: str = "plain"  # the arm's joint position servos (robot.SERVOS)
+    settle_dt: float = 0.0  # s the joint target is held at q_c after the move (admittance)
 
     @property
     def substeps(self) -> int:
+        """Physics steps of the move (control_dt)."""
         return int(round(self.control_dt / self.physics_dt))
+
+    @property
+    def settle_substeps(self) -> int:
+        """Physics steps of the settle (settle_dt) that follow the move."""
+        return int(round(self.settle_dt / self.physics_dt))
+
+    @property
+    def period(self) -> float:
+        """s of simulated time per control step: the move, then the settle."""
+        return (self.substeps + self.settle_substeps) * self.physics_dt
 
     @property
     def obs_dim(self) -> int:
@@ -88,15 +118,35 @@ def check_config(cfg: EnvConfig) -> None:
         ("env.interface", cfg.interface, robot.INTERFACES),
         ("env.obs", cfg.obs, OBS_MODES),
         ("env.goal", cfg.goal, GOAL_MODES),
+        ("env.law", cfg.law, LAWS),
+        ("env.servo", cfg.servo, SERVOS),
     ):
         if value not in allowed:
             raise ValueError(f"{field} must be one of {list(allowed)}, got {value!r}")
-    ratio = cfg.control_dt / cfg.physics_dt
-    if abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio) or round(ratio) < 1:
-        raise ValueError(
-            f"env.control_dt ({cfg.control_dt} s) must be a whole number of physics steps of "
-            f"env.physics_dt ({cfg.physics_dt} s); {ratio:.6g} is not an integer"
-        )
+    for field, dt, least in (
+        ("env.control_dt", cfg.control_dt, 1),
+        ("env.settle_dt", cfg.settle_dt, 0),
+    ):
+        ratio = dt / cfg.physics_dt
+        if abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio) or round(ratio) < least:
+            raise ValueError(
+                f"{field} ({dt} s) must be a whole number of physics steps of "
+                f"env.physics_dt ({cfg.physics_dt} s); {ratio:.6g} is not an integer"
+                + (" >= 1" if least else "")
+            )
+    if cfg.interface != "admittance":
+        # the torque law is one law, applied at every physics step: no servo, no settle
+        for field, value, default in (
+            ("env.law", cfg.law, "thesis_text"),
+            ("env.servo", cfg.servo, "plain"),
+            ("env.settle_dt", cfg.settle_dt, 0.0),
+        ):
+            if value != default:
+                raise ValueError(
+                    f"{field} = {value!r} needs env.interface = 'admittance' (the joint position "
+                    f"servos), got env.interface = {cfg.interface!r}; the torque interface takes "
+                    f"{field} = {default!r}"
+                )
 
 
 def check_mass_range(lo: float, hi: float) -> None:
@@ -113,6 +163,17 @@ class EnvParams(NamedTuple):
     sweep vmaps over them), so vic, fixed and pd share one compiled program."""
 
     law: dyn.LawParams = dyn.LawParams()
+    # The thesis code's law (env.law = "thesis_code", SPEC 2b), in the code's units (K, K_a
+    # per cm): build it from dyn.thesis_code_params(phase) for the environment's phase
+    # (Config.hyper() does, with the env section's k_range, k_fixed, xi, k_ad, m_d, d_max).
+    # Its `t` is not read: the move time is the static env.control_dt, so the law's t and the
+    # servo ramp's duration cannot disagree.
+    code: dyn.ThesisCodeParams = dyn.thesis_code_params("lift")
+    # Fraction of the carried cube's weight that the servos feed forward (a UR controller's
+    # payload setting; 1: the episode's true mass): the joint target is offset by
+    # kp^-1 J_p(q_c)^T (c m g e_z), J_p the TCP's translational Jacobian. Admittance only;
+    # nothing is carried in the approach, so it acts in the lift alone.
+    payload_comp: float = 0.0
     mass_low: float = 1.0  # kg
     mass_high: float = 4.0  # kg
     success_dist: float = 0.035  # m; thesis: 0.025 approach, 0.035 lift
@@ -166,6 +227,9 @@ class EnvState(NamedTuple):
     streak: jax.Array = 0  # int32 consecutive steps within success_dist, up to now
     overshoot: jax.Array = 0.0  # m, farthest past the goal along `heading` so far
     heading: jax.Array = 0.0  # (3,) unit vector from the start TCP position to the goal
+    # m, the TCP's height at the episode's grasp (lift: where the cube was grasped; approach:
+    # the cube's grasp point): the thesis code's box is relative to it (SPEC 2b)
+    grasp_z: jax.Array = 0.0
 
 
 class Frame(NamedTuple):
@@ -227,6 +291,7 @@ class Start(NamedTuple):
     q_arm: jax.Array  # (6,) the arm's joint angles in qpos
     goal: jax.Array  # (3,)
     finger_ctrl: jax.Array  # the finger servos' target (0: closed, squeezing)
+    grasp_z: jax.Array  # m, the TCP's height at the grasp (EnvState.grasp_z)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -243,11 +308,15 @@ class LiftTask:
             goal = jnp.array([*THESIS_LIFT_GOAL_XY, 0.0], dtype).at[2].set(cube[2] + LIFT_HEIGHT)
         else:
             goal = _uniform(keys.goal, UPPER_LOW, UPPER_HIGH, dtype)
-        return Start(qpos, q, goal, jnp.zeros((), dtype))
+        return Start(qpos, q, goal, jnp.zeros((), dtype), cube[2])
 
     def dropped(self, env: UR5Env, d: mjx.Data, tcp, params: EnvParams):
         off = jnp.linalg.norm(d.qpos[env.robot.cube_qpos[:3]] - tcp)
         return ~(off <= params.drop_dist)
+
+    @staticmethod
+    def payload(mass):
+        return mass  # the arm carries the cube
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -265,41 +334,103 @@ class ApproachTask:
         qpos = jnp.asarray(r.mj_model.qpos0, dtype).at[r.arm_qpos].set(q)
         qpos = qpos.at[r.finger_qpos].set(r.finger_open)
         qpos = qpos.at[r.cube_qpos].set(jnp.concatenate([cube, jnp.array([1.0, 0, 0, 0], dtype)]))
-        return Start(qpos, q, cube, jnp.asarray(r.finger_open, dtype))
+        return Start(qpos, q, cube, jnp.asarray(r.finger_open, dtype), cube[2])
 
     def dropped(self, env: UR5Env, d: mjx.Data, tcp, params: EnvParams):
         return jnp.zeros((), bool)
 
+    @staticmethod
+    def payload(mass):
+        return jnp.zeros_like(mass)  # the open gripper carries nothing
+
 
 # ---- interfaces: how the law's output reaches the arm -----------------------------------------
+def _servo_track(env: UR5Env, m, state: EnvState, q_c, params: EnvParams) -> mjx.Data:
+    """The joint servos' part of a control step (both admittance laws): the target moves
+    linearly from the measured q to q_c over the move (env.control_dt), then stays at q_c for
+    the settle (env.settle_dt); a payload feedforward (EnvParams.payload_comp) offsets it."""
+    cfg, r, d = env.cfg, env.robot, state.data
+    q0 = d.qpos[r.arm_qpos]
+    offset = env.payload_offset(q_c, state.mass, params)
+
+    # Streamed like a real UR5 servo command: the target moves linearly from q to q_c
+    # over the move instead of jumping, so a 0.2 m step does not jerk the cube loose.
+    def move(i, x):
+        frac = (i + 1).astype(q0.dtype) / cfg.substeps
+        target = q0 + frac * (q_c - q0) + offset
+        return mjx.step(m, x.replace(ctrl=x.ctrl.at[r.arm_act].set(target)))
+
+    d = jax.lax.fori_loop(0, cfg.substeps, move, d)
+    if cfg.settle_substeps:  # static: no settle, no loop (the thesis_text default)
+        # the last move step left the target at q_c + offset: the servos hold it
+        d = jax.lax.fori_loop(0, cfg.settle_substeps, lambda _, x: mjx.step(m, x), d)
+    return d
+
+
 @dataclasses.dataclass(frozen=True, eq=False)
 class AdmittanceInterface:
-    """The thesis's position-controlled UR5: W -> admittance -> position command -> DLS IK ->
-    joint servos tracking the target over the control period (SPEC section 2)."""
+    """The thesis's position-controlled UR5 as its text writes the law (SPEC section 2,
+    env.law = "thesis_text"): W -> admittance -> position command -> DLS IK -> joint servos
+    tracking the target over the move, then holding it for the settle."""
 
     def arm_ctrl(self, q_arm):
         return q_arm  # the servos hold the start pose
 
-    def control(self, env: UR5Env, m, d, goal, mass, action, params: EnvParams) -> mjx.Data:
-        cfg, r, law = env.cfg, env.robot, params.law
-        s, err, xdot = env.law_inputs(m, robot.refresh_arm(m, d), goal)
+    def stiffness(self, controller, action, params: EnvParams):
+        """The translational K the action chooses, N/m."""
+        return dyn.impedance(controller, action, params.law).k[:3]
+
+    def control(self, env: UR5Env, m, state: EnvState, action, params: EnvParams) -> mjx.Data:
+        cfg, law = env.cfg, params.law
+        s, err, xdot = env.law_inputs(m, robot.refresh_arm(m, state.data), state.goal)
         ts = dyn.task_space(s.jac, s.mass, s.bias, s.grav, s.jdot_qdot, law.singular_damping)
         p_c = dyn.admittance_position(
-            params.controller, cfg.phase, action, err, xdot, ts, s.pos, mass, cfg.control_dt,
-            jnp.asarray(WORKSPACE_LOW), jnp.asarray(WORKSPACE_HIGH), law,
+            params.controller, cfg.phase, action, err, xdot, ts, s.pos, state.mass,
+            cfg.control_dt, jnp.asarray(WORKSPACE_LOW), jnp.asarray(WORKSPACE_HIGH), law,
         )  # fmt: skip
         q_c = dyn.ik_dls(
             kinematics.tcp_kinematics, s.q, p_c, env.grasp_rotation(s.q.dtype), cfg.ik_iters
         )
-        # Streamed like a real UR5 servo command: the target moves linearly from q to q_c
-        # over the period instead of jumping, so a 0.2 m step does not jerk the cube loose.
-        q0 = d.qpos[r.arm_qpos]
+        return _servo_track(env, m, state, q_c, params)
 
-        def sub(i, x):
-            frac = (i + 1).astype(q0.dtype) / cfg.substeps
-            return mjx.step(m, x.replace(ctrl=x.ctrl.at[r.arm_act].set(q0 + frac * (q_c - q0))))
 
-        return jax.lax.fori_loop(0, cfg.substeps, sub, d)
+@dataclasses.dataclass(frozen=True, eq=False)
+class ThesisCodeAdmittance:
+    """The thesis's position-controlled UR5 as its code ran the law (SPEC 2b, env.law =
+    "thesis_code"): `dynamics.thesis_code_command` (positions in cm, K per cm, the 0.01-scaled
+    step without 1/2, the lift's K_a sign, the step clip, the code's box with z relative to the
+    episode's grasp height) -> DLS IK -> the same servos as `AdmittanceInterface`.
+
+    The code's t is env.control_dt (the move time, static; EnvParams.code.t is not read) and
+    its wait before the next reading is env.settle_dt. The controlled point is the TCP, as
+    everywhere in vicjax; the code's was the flange, a fixed offset along the tool axis
+    (vertical in the grasp orientation), so only the box's z bounds move with it: they are
+    taken relative to the grasp height of the same point."""
+
+    def arm_ctrl(self, q_arm):
+        return q_arm  # the servos hold the start pose
+
+    def stiffness(self, controller, action, params: EnvParams):
+        """The translational K the action chooses, N/m (the code's K is per cm)."""
+        return dyn.thesis_code_impedance(controller, action, params.code).k[:3] * dyn.CM_PER_M
+
+    def command(self, env: UR5Env, m, state: EnvState, action, params: EnvParams):
+        """(p_c, q) the law's position command (m) for the state and the measured joints."""
+        s, err, xdot = env.law_inputs(m, robot.refresh_arm(m, state.data), state.goal)
+        ts = dyn.task_space(s.jac, s.mass, s.bias, s.grav, s.jdot_qdot, params.law.singular_damping)
+        code = params.code._replace(t=env.cfg.control_dt)
+        p_c = dyn.thesis_code_command(
+            params.controller, env.cfg.phase, action, err, xdot, ts, s.pos, state.mass,
+            state.grasp_z, code,
+        )  # fmt: skip
+        return p_c, s.q
+
+    def control(self, env: UR5Env, m, state: EnvState, action, params: EnvParams) -> mjx.Data:
+        p_c, q = self.command(env, m, state, action, params)
+        q_c = dyn.ik_dls(
+            kinematics.tcp_kinematics, q, p_c, env.grasp_rotation(q.dtype), env.cfg.ik_iters
+        )
+        return _servo_track(env, m, state, q_c, params)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -310,8 +441,12 @@ class TorqueInterface:
     def arm_ctrl(self, q_arm):
         return jnp.zeros_like(q_arm)
 
-    def control(self, env: UR5Env, m, d, goal, mass, action, params: EnvParams) -> mjx.Data:
-        r, law = env.robot, params.law
+    def stiffness(self, controller, action, params: EnvParams):
+        """The translational K the action chooses, N/m."""
+        return dyn.impedance(controller, action, params.law).k[:3]
+
+    def control(self, env: UR5Env, m, state: EnvState, action, params: EnvParams) -> mjx.Data:
+        r, law, d, goal = env.robot, params.law, state.data, state.goal
         limit = jnp.asarray(r.torque_limit, d.qpos.dtype)
 
         def torque(dd):
@@ -346,14 +481,19 @@ class UR5Env(Environment):
     cfg: EnvConfig
     robot: robot.Robot
     task: LiftTask | ApproachTask
-    interface: AdmittanceInterface | TorqueInterface
+    interface: AdmittanceInterface | ThesisCodeAdmittance | TorqueInterface
 
     @classmethod
     def create(cls, cfg: EnvConfig) -> UR5Env:
         check_config(cfg)
         task = LiftTask(cfg.goal) if cfg.phase == "lift" else ApproachTask()
-        iface = AdmittanceInterface() if cfg.interface == "admittance" else TorqueInterface()
-        rob = robot.load(cfg.interface, timestep=cfg.physics_dt)
+        if cfg.interface == "torque":
+            iface = TorqueInterface()
+        elif cfg.law == "thesis_code":
+            iface = ThesisCodeAdmittance()
+        else:
+            iface = AdmittanceInterface()
+        rob = robot.load(cfg.interface, timestep=cfg.physics_dt, servo=cfg.servo)
         return cls(cfg=cfg, robot=rob, task=task, interface=iface)
 
     # ---- the single-environment core ------------------------------------------------------
@@ -407,6 +547,7 @@ class UR5Env(Environment):
             streak=t0,
             overshoot=zero,
             heading=heading,
+            grasp_z=st.grasp_z,
         )
 
     def step_env(self, state: EnvState, action: jax.Array, params: EnvParams) -> EnvState:
@@ -415,7 +556,7 @@ class UR5Env(Environment):
         r = self.robot
         action = jnp.clip(action, -1.0, 1.0)
         m = self.model(state.mass)
-        d = self.interface.control(self, m, state.data, state.goal, state.mass, action, params)
+        d = self.interface.control(self, m, state, action, params)
 
         diverged = ~(jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel)))
         diverged |= jnp.any(jnp.abs(d.qvel[r.arm_dof]) > MAX_JOINT_SPEED)
@@ -484,8 +625,9 @@ class UR5Env(Environment):
 
     def grasp_at(self, state: EnvState, points) -> EnvState:
         """`state` (a batch) with every environment's cube grasped at rest at `points` (B, 3),
-        the fingers squeezing; goals, masses and counters unchanged. For tests, demos and
-        scripted hand-overs (a scripted grasp between an approach and a lift policy)."""
+        the fingers squeezing, the grasp height (grasp_z) theirs; goals, masses and counters
+        unchanged. For tests, demos and scripted hand-overs (a scripted grasp between an
+        approach and a lift policy)."""
         r = self.robot
 
         def one(d, point, goal, t, prev):
@@ -495,7 +637,8 @@ class UR5Env(Environment):
             return d, self.observe(d, goal, prev, t)
 
         data, obs = jax.vmap(one)(state.data, points, state.goal, state.t, state.prev_action)
-        return state._replace(data=data, obs=obs, final_obs=obs)
+        grasp_z = jnp.asarray(points, state.grasp_z.dtype)[:, 2]
+        return state._replace(data=data, obs=obs, final_obs=obs, grasp_z=grasp_z)
 
     def tcp(self, d: mjx.Data):
         """TCP position and velocity from qpos, qvel through the law's DH kinematics (equal to
@@ -528,10 +671,20 @@ class UR5Env(Environment):
         """A batch's Frame: where each environment is after `action` was applied."""
 
         def one(s, a):
-            k = dyn.impedance(params.controller, jnp.clip(a, -1.0, 1.0), params.law).k[:3]
+            k = self.interface.stiffness(params.controller, jnp.clip(a, -1.0, 1.0), params)
             return Frame(self.obs_position(s.obs), s.metrics.dist, k, s.data.qpos)
 
         return jax.vmap(one)(state, action)
+
+    def payload_offset(self, q_c, mass, params: EnvParams):
+        """The servos' payload feedforward as a joint-target offset (rad): kp^-1 J_p^T f with
+        f = -c m g_world the force that holds the carried cube at the TCP (its centre sits
+        there), c = params.payload_comp, J_p evaluated at the target q_c where the arm rests."""
+        r = self.robot
+        _, _, jac = kinematics.tcp_kinematics(q_c)
+        g = jnp.asarray(r.mj_model.opt.gravity, q_c.dtype)
+        hold = -params.payload_comp * self.task.payload(mass) * g
+        return jac[:3].T @ hold / jnp.asarray(r.servo_kp, q_c.dtype)
 
     def law_inputs(self, m, d, goal):
         """(ArmState, x_d - x with the orientation error, xdot = J qdot) from current data."""

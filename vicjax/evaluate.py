@@ -67,8 +67,13 @@ def main(argv=None) -> int:
     episodes = args.episodes or cfg.train.eval_episodes
     sums = runner.evaluate(progs, run.actor, hyper, k_eval, episodes)
     result = runner.eval_report(sums, cfg.env.mass_range)
+    if cfg.train.baselines:
+        result["baselines"] = runner.baselines(
+            progs, run.actor, hyper, k_eval, episodes, cfg.train.baseline_grid
+        )
     # the same program again, on other episodes, for what they looked like
-    ev = jax.device_get(progs.evaluate(run.actor, jax.random.fold_in(k_eval, 1), hyper))
+    greedy = runner.policy(progs, runner.Policy.LEARNED)
+    ev = jax.device_get(progs.evaluate(run.actor, jax.random.fold_in(k_eval, 1), hyper, greedy))
     result.update(
         checkpoint=str(run.checkpoint),
         iteration=int(run.meta["iteration"]),
@@ -76,11 +81,11 @@ def main(argv=None) -> int:
         stiffness_by_mass_n_per_m=stiffness_by_mass(ev),
     )
     (out / "eval.json").write_text(json.dumps(result, indent=2) + "\n")
-    written = [p.name for p in plots.episodes(ev, out=out, dt=spec.env.control_dt)]
+    written = [p.name for p in plots.episodes(ev, out=out, dt=spec.env.period)]
     if args.video:
         try:
             video = render.evaluation_video(
-                progs.trainer.env.robot.mj_model, ev, spec.env.control_dt, out / "episodes.mp4",
+                progs.trainer.env.robot.mj_model, ev, spec.env.period, out / "episodes.mp4",
                 out / "episodes.gif", episodes=args.video_episodes,
             )  # fmt: skip
         except render.RenderUnavailable as err:

@@ -37,17 +37,19 @@ from vicjax.td3 import td3_act
 from vicjax.trainer import BIN_NAMES, Hyper, Trainer, first_episodes, make_trainer, mass_bins
 
 
-class Policy(NamedTuple):
+class LoadedPolicy(NamedTuple):
     trainer: Trainer  # the run's spec with `num_envs` environments side by side
     actor: Any  # the checkpoint's actor parameters
     hyper: Hyper
     iteration: int
 
 
-def load_policy(run_dir: Path, num_envs: int) -> Policy:
+def load_policy(run_dir: Path, num_envs: int) -> LoadedPolicy:
     run = runner.restore(run_dir)
     wide = vcfg.with_values(run.config, {"env.num_envs": num_envs})
-    return Policy(make_trainer(wide.spec()), run.actor, wide.hyper(), int(run.meta["iteration"]))
+    return LoadedPolicy(
+        make_trainer(wide.spec()), run.actor, wide.hyper(), int(run.meta["iteration"])
+    )
 
 
 def _greedy(env, state, actor, params):
@@ -57,7 +59,7 @@ def _greedy(env, state, actor, params):
     def record(s, action, nxt):
         return env.frames(nxt, action, params)
 
-    ep = first_episodes(env, lambda o: td3_act(actor, o), state, params, record)
+    ep = first_episodes(env, lambda o, _: td3_act(actor, o), state, params, record)
     return ep.end.success, env.obs_position(ep.final_obs), ep
 
 
@@ -160,7 +162,7 @@ def main(argv=None) -> int:
     if args.video:
         f = jax.device_get(frames)
         n = min(args.video_episodes, args.episodes)
-        dt = approach.trainer.spec.env.control_dt  # frames of both stages shown at this pace
+        dt = approach.trainer.spec.env.period  # frames of both stages shown at this pace
         try:
             video = render.render_episodes(
                 lift.trainer.env.robot.mj_model,

@@ -22,6 +22,11 @@ from vicjax._mjx import jac_dot, mjx
 from vicjax.kinematics import tcp_pose
 
 INTERFACES = ("admittance", "torque")
+# The admittance interface's joint position servos: "plain" as the scene writes them (they sag
+# under the arm's own weight: a position servo's steady-state error is g(q) / kp), "gravcomp"
+# the same servos with the gravity torque of the arm and gripper added (MuJoCo's body gravcomp,
+# routed through the actuators), so they do not sag under the arm's own weight.
+SERVOS = ("plain", "gravcomp")
 ARM_JOINTS = ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3")
 FINGERS = ("finger_left", "finger_right")
 MAX_CUBE_MASS = 5.0  # kg; the gripper's friction margin is sized for 4 kg (SPEC section 1)
@@ -56,6 +61,8 @@ class Robot:
     finger_open: float  # joint value of a fully open finger (m)
     cube_half: float  # m
     ref_cube_mass: float  # kg, the mass written in the scene file
+    servo: str  # one of SERVOS ("plain" for the torque interface)
+    servo_kp: np.ndarray  # (6,) N m/rad, the arm servos' position gains, as the scene writes them
 
     @property
     def timestep(self) -> float:
@@ -88,18 +95,31 @@ def load(
     *,
     timestep: float | None = None,
     scene: str | Path | None = None,
+    servo: str = "plain",
 ) -> Robot:
     """Loads the lift scene once and resolves every name the rest of vicjax uses.
 
     interface: "admittance" keeps the joint position servos and silences the torque motors;
     "torque" zeroes the servos' gains so that only the motors act on the arm.
+    servo (admittance only): "plain" or "gravcomp" (see SERVOS): with "gravcomp" every body
+    the arm carries (its links, the gripper, the fingers; not the cube, which is held by
+    friction) gets gravcomp = 1 and the arm joints actuatorgravcomp, so MJX adds g(q) of those
+    bodies to the servos' torque at every physics step, clamped with it to the joints'
+    actuator force range. The law's gamma = J^-T g is unchanged (qfrc_bias ignores gravcomp).
     """
     if interface not in INTERFACES:
         raise ValueError(f"interface must be one of {INTERFACES}, got {interface!r}")
+    if servo not in SERVOS:
+        raise ValueError(f"servo must be one of {SERVOS}, got {servo!r}")
+    if servo != "plain" and interface != "admittance":
+        raise ValueError(f"servo {servo!r} needs the admittance interface's servos")
     path = Path(scene) if scene is not None else assets_dir() / "lift_scene.xml"
     if not path.is_file():
         raise FileNotFoundError(f"scene file not found: {path}")
-    m = mujoco.MjModel.from_xml_path(str(path))
+    if servo == "gravcomp":
+        m = _gravcomp_model(path)
+    else:
+        m = mujoco.MjModel.from_xml_path(str(path))
     if timestep is not None:
         if not timestep > 0:
             raise ValueError(f"timestep must be > 0 s, got {timestep}")
@@ -110,6 +130,7 @@ def load(
     servos = [_id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, f"servo_{n}") for n in ARM_JOINTS]
     motors = [_id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, f"motor_{n}") for n in ARM_JOINTS]
     fact = [_id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, n) for n in FINGERS]
+    servo_kp = np.array(m.actuator_gainprm[servos, 0])  # before the torque interface zeroes it
     if interface == "torque":
         # A position servo's force is kp (ctrl - q) - kv qdot; zero gain and bias remove it.
         m.actuator_gainprm[servos, 0] = 0.0
@@ -137,7 +158,25 @@ def load(
         finger_open=float(m.jnt_range[fjnt[0], 1]),
         cube_half=float(m.geom_size[cube_geom, 0]),
         ref_cube_mass=float(m.body_mass[cube_body]),
+        servo=servo,
+        servo_kp=servo_kp,
     )
+
+
+def _gravcomp_model(path: Path) -> mujoco.MjModel:
+    """The scene compiled with gravity compensation on the arm's subtree. It must be set in the
+    spec: MuJoCo counts gravcomp bodies at compile time (MJX's flg_gravcomp), so writing
+    body_gravcomp into a compiled model has no effect."""
+    spec = mujoco.MjSpec.from_file(str(path))
+    first = spec.body(_ARM_ROOT)
+    for b in [first, *first.find_all(mujoco.mjtObj.mjOBJ_BODY)]:
+        b.gravcomp = 1.0
+    for name in ARM_JOINTS:
+        spec.joint(name).actgravcomp = True  # through the servos, within their force range
+    return spec.compile()
+
+
+_ARM_ROOT = "link1"  # the first moving body of the arm; the gripper and fingers lie below it
 
 
 def check_cube_mass(mass, num_envs: int | None = None) -> np.ndarray:

@@ -10,6 +10,7 @@ checkpoint loader (a whole training state to resume, or the policy alone).
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 import time
 from collections.abc import Iterator
@@ -18,6 +19,7 @@ from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from vicjax import checkpoint as ckpt
 from vicjax import config as vcfg
@@ -29,6 +31,7 @@ from vicjax.trainer import (
     ChunkStats,
     EpisodeSums,
     Hyper,
+    Policy,
     Trainer,
     TrainSpec,
     TrainState,
@@ -202,7 +205,10 @@ class Programs:
         new.__dict__.update(self.__dict__)
         new.init = self.init.lower(key, hyper).compile()
         new.chunk = self.chunk.lower(ts, hyper).compile()
-        new.evaluate = self.evaluate.lower(ts.td3.actor, key, hyper).compile()
+        pol = Policy.of(Policy.LEARNED, act_dim=self.spec.td3.act_dim)
+        if self.members:
+            pol = jax.tree.map(lambda x: jnp.broadcast_to(x, (key.shape[0], *x.shape)), pol)
+        new.evaluate = self.evaluate.lower(ts.td3.actor, key, hyper, pol).compile()
         new.compile_s = time.perf_counter() - t0
         return new
 
@@ -261,19 +267,111 @@ def n_chunks(spec: TrainSpec, iterations: int) -> int:
     return math.ceil(iterations / spec.chunk)
 
 
-def evaluate(progs: Programs, actor, hyper: Hyper, key, episodes: int) -> EpisodeSums:
-    """Greedy first episodes from fresh resets, in rounds of num_envs until at least
-    `episodes` are counted; for a sweep, `key` is one key per member."""
-    rounds = math.ceil(episodes / progs.spec.num_envs)
+def policy(progs: Programs, kind: int, action=None, members: int | None = None) -> Policy:
+    """An evaluation Policy for these programs (stacked per member for a sweep)."""
+    p = Policy.of(kind, action, progs.spec.td3.act_dim)
+    if progs.members:
+        p = jax.tree.map(lambda x: jnp.broadcast_to(x, (members, *x.shape)), p)
+    return p
+
+
+def episodes(progs: Programs, actor, hyper: Hyper, key, n: int, pol: Policy | None = None):
+    """(EpisodeSums, each episode's end metrics) of `pol`'s first episodes (default the
+    learned greedy policy) from fresh resets, in rounds of num_envs until at least `n` are
+    counted; the same key gives every policy the same episodes. For a sweep, `key` is one
+    key per member and the episode axis is the last."""
+    rounds = math.ceil(n / progs.spec.num_envs)
     if progs.members:
         keys = jax.vmap(lambda k: jax.random.split(k, rounds), out_axes=1)(key)
+        members = key.shape[0]
     else:
         keys = jax.random.split(key, rounds)
-    total = None
+        members = None
+    if pol is None:
+        pol = policy(progs, Policy.LEARNED, members=members)
+    total, ends = None, []
     for k in keys:
-        sums = jax.device_get(progs.evaluate(actor, k, hyper).sums)
-        total = sums if total is None else jax.tree.map(lambda a, b: a + b, total, sums)
-    return total
+        ev = jax.device_get(progs.evaluate(actor, k, hyper, pol))
+        total = ev.sums if total is None else jax.tree.map(lambda a, b: a + b, total, ev.sums)
+        ends.append(ev.end)
+    return total, jax.tree.map(lambda *xs: np.concatenate(xs, axis=-1), *ends)
+
+
+def evaluate(progs: Programs, actor, hyper: Hyper, key, n: int) -> EpisodeSums:
+    """The learned greedy policy's episodes (see `episodes`), summed."""
+    return episodes(progs, actor, hyper, key, n)[0]
+
+
+def _outcomes(end) -> dict[str, np.ndarray]:
+    """Per-episode success, held and return (episodes along the last axis)."""
+    return {
+        "success": np.asarray(end.success, np.float64),
+        "held": np.asarray(end.held, np.float64),
+        "reward": np.asarray(end.episode_return, np.float64),
+    }
+
+
+def _paired_gain(a: np.ndarray, b: np.ndarray) -> dict:
+    """Mean of a - b over paired episodes (same masses, starts and goals) with its 95%
+    confidence interval (normal approximation of the paired difference's mean)."""
+    d = a - b
+    n = d.shape[-1]
+    mean = d.mean(-1)
+    half = 1.96 * d.std(-1, ddof=1) / np.sqrt(n) if n > 1 else np.full_like(mean, np.nan)
+    return {"mean": mean.tolist(), "ci95": [(mean - half).tolist(), (mean + half).tolist()]}
+
+
+def baselines(progs: Programs, actor, hyper: Hyper, key, n: int, grid: int) -> dict:
+    """The learned policy against the baselines on the same episodes: uniform random actions
+    and the best constant action (a constant stiffness per axis) on a grid of `grid` values
+    per axis over [-1, 1], best by the thesis's success rate (ties: held rate, then reward).
+    "Learning gain" = learned - best constant per episode, mean with a 95% CI, for success,
+    held and reward. For a sweep every value is a list over members."""
+    members = key.shape[0] if progs.members else None
+    learned = _outcomes(episodes(progs, actor, hyper, key, n)[1])
+    rnd = _outcomes(episodes(progs, actor, hyper, key, n, policy(progs, 2, None, members))[1])
+    values = np.linspace(-1.0, 1.0, grid)
+    best, best_score, best_action = None, None, None
+    for a in itertools.product(values, repeat=progs.spec.td3.act_dim):
+        out = _outcomes(episodes(progs, actor, hyper, key, n, policy(progs, 1, a, members))[1])
+        score = np.stack([out["success"].mean(-1), out["held"].mean(-1), out["reward"].mean(-1)])
+        if best is None:
+            best, best_score = out, score
+            best_action = np.broadcast_to(np.asarray(a), score.shape[1:] + (len(a),)).copy()
+            continue
+        better = _lexi_greater(score, best_score)
+        best = {k: np.where(better[..., None], out[k], best[k]) for k in out}
+        best_score = np.where(better, score, best_score)
+        best_action = np.where(better[..., None], np.asarray(a), best_action)
+
+    def rates(o):
+        return {k: o[k].mean(-1).tolist() for k in o}
+
+    law = hyper.env.law
+    lo, hi = np.asarray(law.k_low), np.asarray(law.k_high)
+    k_best = lo[..., None] + 0.5 * (best_action + 1.0) * (hi - lo)[..., None]
+    return {
+        "episodes": int(learned["success"].shape[-1]),
+        "learned": rates(learned),
+        "random": rates(rnd),
+        "best_constant": {
+            **rates(best),
+            "action": best_action.tolist(),
+            "stiffness_n_per_m": k_best.tolist(),
+            "grid_per_axis": grid,
+        },
+        "learning_gain": {k: _paired_gain(learned[k], best[k]) for k in learned},
+    }
+
+
+def _lexi_greater(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a > b lexicographically along the first axis (per member for the rest)."""
+    greater = np.zeros(a.shape[1:], bool)
+    decided = np.zeros(a.shape[1:], bool)
+    for i in range(a.shape[0]):
+        greater |= ~decided & (a[i] > b[i])
+        decided |= a[i] != b[i]
+    return greater
 
 
 def run_keys(seed: int):

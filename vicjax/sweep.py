@@ -145,7 +145,9 @@ class Group:
         return self.members[0].config
 
 
-def prepare(members: list[Member]) -> Group:
+def prepare(members: list[Member], env=None) -> Group:
+    """The group's program and stacked inputs; `env` replaces the UR5 environment of the
+    members' spec (a test's fake environment of the same shapes)."""
     if len({program_key(m.config) for m in members}) != 1:
         raise ValueError("a group's members must share one program key")  # pragma: no cover
     cfg = members[0].config
@@ -162,7 +164,7 @@ def prepare(members: list[Member]) -> Group:
     if len(devices) > 1:
         sharding = parallel.leading(parallel.mesh(devices, "members"))
         hyper, keys, eval_keys = jax.device_put((hyper, keys, eval_keys), sharding)
-    progs = runner.Programs(make_trainer(cfg.spec()), members=True, sharding=sharding)
+    progs = runner.Programs(make_trainer(cfg.spec(), env=env), members=True, sharding=sharding)
     return Group(members, progs, hyper, keys, eval_keys, len(stacked) - len(members))
 
 
@@ -199,9 +201,25 @@ def run_group(g: Group, log=print, compiled: runner.Programs | None = None) -> l
             f"  chunk {c.index + 1}/{total}: mean success "
             f"{np.nanmean([r[-1]['success_rate'] for r in rows]):.2f}, {wall:.0f} s"
         )
-    sums = runner.evaluate(progs, ts.td3.actor, g.hyper, g.eval_keys, cfg.train.eval_episodes)
+    n_eval = cfg.train.eval_episodes
+    sums = runner.evaluate(progs, ts.td3.actor, g.hyper, g.eval_keys, n_eval)
+    base = None
+    if cfg.train.baselines:
+        base = runner.baselines(
+            progs, ts.td3.actor, g.hyper, g.eval_keys, n_eval, cfg.train.baseline_grid
+        )
     for i in range(len(g.members)):
         s = runner.summarise(runner.member(sums, i))
+        if base is not None:
+            gain = base["learning_gain"]["success"]
+            rows[i][-1].update(
+                eval_random_success_rate=base["random"]["success"][i],
+                eval_best_constant_success_rate=base["best_constant"]["success"][i],
+                best_constant_stiffness=json.dumps(base["best_constant"]["stiffness_n_per_m"][i]),
+                learning_gain=gain["mean"][i],
+                learning_gain_ci95_low=gain["ci95"][0][i],
+                learning_gain_ci95_high=gain["ci95"][1][i],
+            )
         rows[i][-1]["eval_success_rate"] = s["success_rate"]
         rows[i][-1]["eval_held_rate"] = s["held_rate"]
         rows[i][-1]["eval_episode_reward"] = s["episode_reward"]
@@ -234,6 +252,12 @@ def write_outputs(
             "episode_reward",
             "eval_success_rate",
             "eval_held_rate",
+            "eval_random_success_rate",
+            "eval_best_constant_success_rate",
+            "best_constant_stiffness",
+            "learning_gain",
+            "learning_gain_ci95_low",
+            "learning_gain_ci95_high",
             "eval_final_distance_m",
             "env_steps",
         ]
@@ -253,6 +277,17 @@ def write_outputs(
                 "episode_reward": last["episode_reward"],
                 "eval_success_rate": last["eval_success_rate"],
                 "eval_held_rate": last["eval_held_rate"],
+                **{
+                    k: last.get(k, "")
+                    for k in (
+                        "eval_random_success_rate",
+                        "eval_best_constant_success_rate",
+                        "best_constant_stiffness",
+                        "learning_gain",
+                        "learning_gain_ci95_low",
+                        "learning_gain_ci95_high",
+                    )
+                },
                 "eval_final_distance_m": last["eval_final_distance_m"],
                 "env_steps": last["env_steps"],
             }

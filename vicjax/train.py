@@ -156,6 +156,10 @@ def run(cfg: vcfg.Config, out: Path, resume: bool, quiet: bool = False) -> dict:
     t_eval = time.perf_counter()
     sums = runner.evaluate(progs, ts.td3.actor, hyper, k_eval, cfg.train.eval_episodes)
     result = runner.eval_report(sums, cfg.env.mass_range)
+    if cfg.train.baselines:
+        result["baselines"] = runner.baselines(
+            progs, ts.td3.actor, hyper, k_eval, cfg.train.eval_episodes, cfg.train.baseline_grid
+        )
     result.update(
         env_steps=int(ts.iteration) * spec.num_envs,
         iterations=int(ts.iteration),
@@ -168,6 +172,14 @@ def run(cfg: vcfg.Config, out: Path, resume: bool, quiet: bool = False) -> dict:
     (out / "eval.json").write_text(json.dumps(result, indent=2) + "\n")
     with open(metrics_path, newline="") as f:
         plots.training_curves(list(csv.DictReader(f)), out / "curves.png")
+    if "baselines" in result:
+        b = result["baselines"]
+        log(
+            f"baselines on the same episodes: random {b['random']['success']:.3f}, best "
+            f"constant {b['best_constant']['success']:.3f} (K = "
+            f"{', '.join(f'{k:.0f}' for k in b['best_constant']['stiffness_n_per_m'])} N/m); "
+            f"learning gain {b['learning_gain']['success']['mean']:+.3f}"
+        )
     log(
         f"eval: success {result['success_rate']:.3f} (held {result['held_rate']:.3f}) over "
         f"{result['episodes']} episodes; "

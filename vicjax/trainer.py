@@ -164,10 +164,30 @@ class Episode(NamedTuple):
     live: jax.Array  # (T, B) bool
 
 
+class Policy(NamedTuple):
+    """What acts in an evaluation, traced so that one program evaluates them all on the same
+    episodes: kind LEARNED the actor's greedy action, CONSTANT `action` at every step (a
+    constant stiffness: the baselines), RANDOM uniform actions in [-1, 1]."""
+
+    kind: jax.Array  # int32
+    action: jax.Array  # (act_dim,) for CONSTANT
+
+    LEARNED = 0
+    CONSTANT = 1
+    RANDOM = 2
+
+    @staticmethod
+    def of(kind: int, action=None, act_dim: int = 3) -> Policy:
+        a = jnp.zeros((act_dim,), jnp.float32) if action is None else jnp.asarray(action)
+        return Policy(jnp.int32(kind), a.astype(jnp.float32))
+
+
 class Evaluation(NamedTuple):
-    """A greedy evaluation round: the sums of its episodes and what they looked like."""
+    """An evaluation round: the sums of its episodes, each episode's end, and what they
+    looked like."""
 
     sums: EpisodeSums
+    end: Any  # StepMetrics of each environment's first episode at its end (B, ...)
     start: Any  # the environments' Frame at reset (B, ...)
     frames: Any  # their Frames after each step (T, B, ...)
     live: jax.Array  # (T, B) the step belongs to the first episode
@@ -175,16 +195,20 @@ class Evaluation(NamedTuple):
     mass: jax.Array  # (B,)
 
 
-def first_episodes(env, policy: Callable, state, params, record: Callable | None = None) -> Episode:
-    """Runs `policy(obs) -> action` from `state` (a batch) for one episode of every
+def first_episodes(
+    env, policy: Callable, state, params, record: Callable | None = None, key=None
+) -> Episode:
+    """Runs `policy(obs, key) -> action` from `state` (a batch) for one episode of every
     environment, with `env.transition` (no resets): the one place where "count only each
     environment's first episode" is written. record(state, action, next_state) -> pytree is
-    kept per step, e.g. joint positions for a video."""
+    kept per step, e.g. joint positions for a video. `key` feeds the policy, one subkey a
+    step (a deterministic policy ignores it)."""
     n, horizon = env.cfg.num_envs, env.cfg.episode_steps
+    keys = jax.random.split(jax.random.PRNGKey(0) if key is None else key, horizon)
 
-    def body(carry, _):
+    def body(carry, k):
         s, live, end, final_obs = carry
-        action = policy(s.obs)
+        action = policy(s.obs, k)
         nxt = env.transition(s, action, params)
         done = nxt.terminated | (nxt.t >= horizon)
         ended = live & done
@@ -196,7 +220,7 @@ def first_episodes(env, policy: Callable, state, params, record: Callable | None
 
     end0 = state.metrics._replace(done=jnp.zeros((n,), bool))
     init = (state, jnp.ones((n,), bool), end0, state.obs)
-    (_, _, end, final_obs), (rec, live) = jax.lax.scan(body, init, None, length=horizon)
+    (_, _, end, final_obs), (rec, live) = jax.lax.scan(body, init, keys)
     return Episode(end=end, final_obs=final_obs, record=rec, live=live)
 
 
@@ -317,20 +341,34 @@ class Trainer:
         return jax.lax.cond(ready, updates, lambda c: (c, nothing), td3_state)
 
     # ---- greedy evaluation --------------------------------------------------------------------
-    def evaluate(self, actor, key: jax.Array, hyper: Hyper) -> Evaluation:
-        """The greedy policy's first episode in every environment from fresh resets, with its
-        frames. Reads only the actor: the learner's state (replay included) is never copied.
-        One program serves the training's final evaluation and `vicjax.evaluate`'s plots."""
+    def evaluate(self, actor, key: jax.Array, hyper: Hyper, policy: Policy) -> Evaluation:
+        """`policy`'s first episode in every environment from fresh resets drawn from `key`,
+        with its frames: the same key gives the same episodes (masses, starts, goals) to
+        every policy. Reads only the actor: the learner's state (replay included) is never
+        copied. One program serves the training's final evaluation, its baselines and
+        `vicjax.evaluate`'s plots and videos."""
         env, p = self.env, hyper.env
-        s0 = env.reset(key, p)
+        k_reset, k_policy = jax.random.split(key)
+        s0 = env.reset(k_reset, p)
+
+        def act(obs, k):
+            greedy = td3_act(actor, obs)
+            random = jax.random.uniform(k, greedy.shape, greedy.dtype, -1.0, 1.0)
+            const = jnp.broadcast_to(policy.action.astype(greedy.dtype), greedy.shape)
+            return jnp.where(
+                policy.kind == Policy.LEARNED,
+                greedy,
+                jnp.where(policy.kind == Policy.CONSTANT, const, random),
+            )
 
         def record(s, action, nxt):
             return env.frames(nxt, action, p)
 
-        ep = first_episodes(env, lambda o: td3_act(actor, o), s0, p, record)
+        ep = first_episodes(env, act, s0, p, record, k_policy)
         return Evaluation(
             sums=EpisodeSums.of(ep.end, jnp.ones((self.num_envs,), bool)),
-            start=env.frames(s0, s0.prev_action, p),
+            end=ep.end,
+            start=env.frames(s0, jnp.zeros((self.num_envs, self.spec.td3.act_dim)), p),
             frames=ep.record,
             live=ep.live,
             goal=s0.goal,

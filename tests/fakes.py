@@ -1,0 +1,66 @@
+"""A fake environment for tests of the trainer, the runner and sharding without MuJoCo.
+
+It is a `vicjax.env.Environment` (so the real batched wrapper adds the time limit and the
+auto-reset). Each episode draws a random id in [0, 1) at reset, which its observations carry
+with the step count t: a stored transition shows which episode its successor came from.
+Episodes with id < 0.5 terminate (succeed) at their 2nd step; the others only ever reach
+the time limit. obs = [t, id, 0, previous action]; reward = t + 10 id.
+"""
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from vicjax import env as E
+
+
+class FakeState(NamedTuple):
+    key: jax.Array
+    uid: jax.Array  # the episode's random id in [0, 1)
+    t: jax.Array
+    ret: jax.Array
+    obs: jax.Array
+    reward: jax.Array
+    terminated: jax.Array
+    truncated: jax.Array
+    final_obs: jax.Array
+    metrics: E.StepMetrics
+    goal: jax.Array
+    mass: jax.Array
+
+
+class FakeEnv(E.Environment):
+    """Episodes with uid < 0.5 terminate (succeed) at their 2nd step; the others only ever
+    reach the time limit. obs = [t, uid, 0, previous action]; reward = t + 10 uid."""
+
+    def __init__(self, cfg):
+        self.cfg = cfg
+
+    def _obs(self, uid, t, action):
+        obs = jnp.concatenate([jnp.stack([t.astype(jnp.float32), uid, 0.0 * uid]), action])
+        return jnp.pad(obs, (0, self.cfg.obs_dim - obs.shape[0]))  # any config's obs size
+
+    def reset_env(self, key, params):
+        k_uid, k_next = jax.random.split(key)
+        uid = jax.random.uniform(k_uid)
+        z, f, t0 = jnp.zeros((), jnp.float32), jnp.zeros((), bool), jnp.zeros((), jnp.int32)
+        obs = self._obs(uid, t0, jnp.zeros(3))
+        m = E.StepMetrics(f, jnp.zeros(3), f, f, jnp.float32(1.5), f, z, t0)
+        return FakeState(k_next, uid, t0, z, obs, z, f, f, obs, m, jnp.zeros(3), jnp.float32(1.5))
+
+    def frames(self, state, action, params):
+        n = state.t.shape[0]
+        return E.Frame(jnp.zeros((n, 3)), state.metrics.dist, action, state.obs)
+
+    def step_env(self, state, action, params):
+        t = state.t + 1
+        reward = t.astype(jnp.float32) + 10.0 * state.uid
+        terminated = (state.uid < 0.5) & (t == 2)
+        obs = self._obs(state.uid, t, action)
+        ret = state.ret + reward
+        f = jnp.zeros((), bool)
+        m = E.StepMetrics(terminated, jnp.zeros(3), f, f, jnp.float32(1.5), terminated, ret, t)
+        return state._replace(
+            t=t, ret=ret, obs=obs, reward=reward, terminated=terminated, final_obs=obs, metrics=m
+        )

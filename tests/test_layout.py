@@ -1,0 +1,47 @@
+"""The module boundaries of the design rules, read from the source (no import, no compile)."""
+
+import ast
+from pathlib import Path
+
+import pytest
+
+PKG = Path(__file__).resolve().parents[1] / "vicjax"
+CLI = ("train", "evaluate", "sweep", "pick", "demo")
+
+
+def _imports(name: str) -> set[str]:
+    tree = ast.parse((PKG / f"{name}.py").read_text())
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.module:
+            out.add(node.module)
+            if node.module == "vicjax":
+                out |= {f"vicjax.{a.name}" for a in node.names}
+    return out
+
+
+@pytest.mark.parametrize("cli", CLI)
+def test_command_line_modules_never_import_each_other(cli):
+    """Catches a command-line job reaching into another (the old evaluate importing train's
+    Programs): what they share lives in vicjax.runner."""
+    other = {f"vicjax.{c}" for c in CLI if c != cli}
+    assert not (_imports(cli) & other)
+
+
+@pytest.mark.parametrize("name", ["dynamics", "td3", "nn", "optim", "replay", "trainer"])
+def test_core_knows_nothing_of_mujoco_or_the_config(name):
+    """The law and the learner are pure array code; the trainer gets a TrainSpec, never the
+    config. Catches a MuJoCo or config import creeping into them."""
+    bad = {"mujoco", "vicjax.robot", "vicjax._mjx", "vicjax.config"}
+    if name != "trainer":
+        bad |= {"vicjax.env"}
+    assert not {m for m in _imports(name) if m in bad or m.startswith("mujoco.")}
+
+
+def test_only_the_adapter_imports_brax_flax_or_optax():
+    for path in PKG.glob("*.py"):
+        mods = _imports(path.stem)
+        heavy = {m for m in mods if m.split(".")[0] in ("brax", "flax", "optax")}
+        assert not heavy or path.stem == "brax_env", (path.name, heavy)
