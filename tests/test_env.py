@@ -40,7 +40,7 @@ def test_shapes_dtypes_and_key_determinism():
     assert s0.obs.shape == (N, 13) and s0.obs.dtype == jnp.float32
     assert s0.goal.shape == (N, 3) and s0.mass.shape == (N,)
     assert s0.terminated.dtype == jnp.bool_ and s0.t.dtype == jnp.int32
-    a = jnp.full((N, 3), 0.3)
+    a = jnp.full((N, 3), 0.3, jnp.float32)  # strong-typed like the others: one step program
     s1 = step(s0, a, p)
     again = step(reset(jax.random.PRNGKey(0), p), a, p)
     jax.tree.map(np.testing.assert_array_equal, s1, again)
@@ -249,7 +249,8 @@ def test_core_never_imports_flax_optax_brax():
         "progs = runner.programs(cfg.spec())\n"
         "ts = jax.eval_shape(progs.init, jax.random.PRNGKey(0), cfg.hyper())\n"
         "jax.eval_shape(progs.chunk, ts, cfg.hyper())\n"
-        "jax.eval_shape(progs.evaluate, ts.td3.actor, jax.random.PRNGKey(0), cfg.hyper())\n"
+        "pol = runner.policy(progs, runner.Policy.LEARNED)\n"
+        "jax.eval_shape(progs.evaluate, ts.td3.actor, jax.random.PRNGKey(0), cfg.hyper(), pol)\n"
         "bad = [m for m in ('flax', 'optax', 'brax') if m in sys.modules]\n"
         "assert not bad, bad\n"
     )

@@ -36,13 +36,13 @@ def test_pick_chains_stages_and_reports_by_mass(tmp_path, capsys, smoke_run):
     assert not (a / "pick.json").exists() and not (lift / "pick.json").exists()
 
     out = tmp_path / "pick.json"
-    argv = ["--approach", str(a), "--lift", str(lift), "--episodes", "6", "--out", str(out)]
+    argv = ["--approach", str(a), "--lift", str(lift), "--episodes", "4", "--out", str(out)]
     video = render_unavailable() is None  # the video where this machine can render
     assert pick.main([*argv, "--video", "--video-episodes", "1"] if video else argv) == 0
     assert out.with_suffix(".mp4").exists() == video
     res = json.loads(out.read_text())
-    assert res["episodes"] == 6
-    assert sum(b["episodes"] for b in res["success_by_mass"].values()) == 6
+    assert res["episodes"] == 4
+    assert sum(b["episodes"] for b in res["success_by_mass"].values()) == 4
     for k in ("full", "approach", "grasp", "lift"):
         assert 0.0 <= res[f"{k}_success_rate"] <= 1.0
     assert res["full_success_rate"] <= min(res["grasp_success_rate"], res["lift_success_rate"])

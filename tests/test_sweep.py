@@ -113,7 +113,26 @@ def test_smoke_sweep_writes_summary_of_every_member(tmp_path):
         rows = list(csv.DictReader(f))
     assert len(rows) == 4
     assert {"seed", "env.controller", "success_rate", "held_rate", "episode_reward"} <= set(rows[0])
-    assert {"learning_gain", "eval_best_constant_success_rate"} <= set(rows[0])
+    assert {"learning_gain", "eval_best_constant_success_rate"} <= set(rows[0])  # (blank here)
     assert all(0.0 <= float(r["eval_success_rate"]) <= 1.0 for r in rows)
     assert len(list((out / "members").glob("member_*.csv"))) == 4
     assert (out / "learning_curves.png").stat().st_size > 10_000
+
+
+def test_sweep_baselines_per_member_on_the_fake_environment():
+    """The sweep's final evaluation with baselines, per member: catches members' baselines
+    mixed up (member i's learning gain computed from another member's episodes) and rows
+    without the baseline columns. On the fake environment (no MuJoCo), whose outcome does not
+    depend on the action, so every member's gain is exactly zero."""
+    from fakes import FakeEnv
+
+    cfg = vcfg.load(SMOKE, ["train.baselines=true", "train.baseline_grid=2"])
+    members = sweep.expand(cfg)
+    (g,) = [sweep.prepare(m, env=FakeEnv(cfg.spec().env)) for m in sweep.group(members)]
+    rows = sweep.run_group(g, log=lambda *a: None)
+    assert len(rows) == len(members) == 4
+    for r in rows:
+        last = r[-1]
+        assert last["learning_gain"] == pytest.approx(0.0)
+        assert last["eval_best_constant_success_rate"] == last["eval_success_rate"]
+        assert last["eval_random_success_rate"] == last["eval_success_rate"]

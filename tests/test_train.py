@@ -228,6 +228,7 @@ def test_evaluate_video_renders_the_evaluated_episodes(smoke_run, tmp_path):
     out, _ = smoke_run
     dest = tmp_path / "video"
     args = [str(out), "--episodes", "8", "--out", str(dest), "--video", "--video-episodes", "2"]
+    args.append("--no-baselines")
     assert evaluate.main(args) == 0
     frames = list(iio.imiter(dest / "episodes.mp4"))
     # the smoke episodes last at most episode_steps = 10 steps: 2 to 22 frames in all

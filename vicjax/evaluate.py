@@ -50,6 +50,12 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=None, help="where eval.json and the PNGs go (default RUN_DIR)")
     ap.add_argument("--video", action="store_true", help="render episodes.mp4 and episodes.gif")
     ap.add_argument("--video-episodes", type=int, default=3, help="episodes in the video")
+    ap.add_argument(
+        "--baselines",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="random and best-constant baselines on the same episodes (default: train.baselines)",
+    )
     args = ap.parse_args(argv)
     try:
         if args.episodes is not None and args.episodes < 1:
@@ -67,7 +73,7 @@ def main(argv=None) -> int:
     episodes = args.episodes or cfg.train.eval_episodes
     sums = runner.evaluate(progs, run.actor, hyper, k_eval, episodes)
     result = runner.eval_report(sums, cfg.env.mass_range)
-    if cfg.train.baselines:
+    if cfg.train.baselines if args.baselines is None else args.baselines:
         result["baselines"] = runner.baselines(
             progs, run.actor, hyper, k_eval, episodes, cfg.train.baseline_grid
         )
