@@ -7,10 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-import jax
 import pytest
 
-from vicjax import checkpoint as ckpt
 from vicjax import config as vcfg
 from vicjax import parallel, runner
 
@@ -19,17 +17,10 @@ SMOKE = ROOT / "experiments" / "smoke.toml"
 SMOKE_SWEEP = ROOT / "experiments" / "smoke_sweep.toml"
 
 
-@pytest.mark.xdist_group("sweep")
-def test_sharded_sweep_and_training_equal_unsharded(tmp_path):
+def test_sharded_sweep_and_training_equal_unsharded():
     """A sweep's members and a run's environments spread over four devices equal the run on
     one device: catches shardings that change the arithmetic (gradients not averaged over
     the devices' shares, a member axis split wrongly, padding members leaking in)."""
-    # the one-device reference, with the programs this suite compiled anyway (smoke's spec)
-    cfg = vcfg.load(SMOKE_SWEEP)
-    progs = runner.programs(cfg.spec())
-    ts = progs.init(runner.run_keys(0)[0], cfg.hyper())
-    reference = tmp_path / "one_device.npz"
-    ckpt.save(reference, jax.device_get(progs.chunk(ts, cfg.hyper())), {})
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4")
     env["PYTHONPATH"] = os.pathsep.join([str(ROOT), str(ROOT / "tests"), env.get("PYTHONPATH", "")])
     p = subprocess.run(
@@ -37,7 +28,6 @@ def test_sharded_sweep_and_training_equal_unsharded(tmp_path):
             sys.executable,
             str(ROOT / "tests" / "_sharded_check.py"),
             str(SMOKE_SWEEP),
-            str(reference),
         ],
         capture_output=True,
         text=True,

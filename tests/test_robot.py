@@ -34,10 +34,17 @@ def _forward(m, qpos, qvel=None):
     return mjx.forward(m, d)
 
 
-def test_flange_at_home_matches_spec():
-    r = robot.load("admittance")
-    qpos = jnp.asarray(r.mj_model.qpos0).at[r.arm_qpos].set(jnp.asarray(Q_HOME))
-    d = jax.jit(lambda q: _forward(r.model, q))(qpos)
+@functools.cache
+def _fwd64(r):
+    """mjx.forward of the arm at joint angles q (float64): one program for the tests below."""
+    return jax.jit(lambda q: _forward(r.model, jnp.asarray(r.mj_model.qpos0).at[r.arm_qpos].set(q)))
+
+
+def test_flange_at_home_matches_spec(scene64):
+    """SPEC section 1's check value: catches a DH row, a sign or the base rotation wrong."""
+    r = scene64
+    with jax.enable_x64(True):
+        d = _fwd64(r)(jnp.asarray(Q_HOME))
     np.testing.assert_allclose(d.site_xpos[r.flange_site], [0.48690, 0.10915, 0.43186], atol=1e-5)
     z = np.asarray(d.site_xmat[r.flange_site]).reshape(3, 3)[:, 2]
     np.testing.assert_allclose(z, [0, 0, -1], atol=1e-6)
@@ -46,9 +53,7 @@ def test_flange_at_home_matches_spec():
 def test_flange_and_tcp_match_numpy_dh(scene64, rng):
     r = scene64
     with jax.enable_x64(True):
-        fwd = jax.jit(
-            lambda q: _forward(r.model, jnp.asarray(r.mj_model.qpos0).at[r.arm_qpos].set(q))
-        )
+        fwd = _fwd64(r)
         for q in random_q(rng, 20):
             d = fwd(jnp.asarray(q))
             t6 = dh_frames(q)[-1]

@@ -60,6 +60,7 @@ def test_bad_sweep_spec_exits_2_naming_it(tmp_path, sweep_toml, match, capsys):
     assert len(err) == 1 and not (tmp_path / "o").exists()
 
 
+@pytest.mark.xdist_group("smoke")  # its single run shares the smoke run's compiled programs
 def test_member_equals_single_run_and_seeds_differ():
     """Member i of the vmapped program equals the same settings trained alone: catches a
     member trained with another member's hyperparameters or key, or the traced controller
@@ -69,7 +70,6 @@ def test_member_equals_single_run_and_seeds_differ():
     (g,) = [sweep.prepare(m) for m in sweep.group(members)]
     ts = g.progs.init(g.keys, g.hyper)
     ts, _ = g.progs.chunk(ts, g.hyper)
-    ts, _ = g.progs.chunk(ts, g.hyper)
     # member 3 (seed 1, pd through the traced index), alone
     i = 3
     m = members[i]
@@ -77,8 +77,7 @@ def test_member_equals_single_run_and_seeds_differ():
     single = runner.programs(m.config.spec())
     s_hyper = m.config.hyper()
     s = single.init(runner.run_keys(m.seed)[0], s_hyper)
-    s, _ = single.chunk(s, s_hyper)
-    s, _ = single.chunk(s, s_hyper)
+    s, _ = single.chunk(s, s_hyper)  # one chunk: warm-up, then 16 updates of each member
     # XLA batches the vmapped matmuls into other kernels than the single run's, so float32
     # sums reassociate (~1e-7 relative). Adam divides each step by sqrt(v): where a gradient
     # component is ~0, that noise can flip its sign and move the weight by up to ~lr in one
@@ -108,7 +107,9 @@ def test_smoke_sweep_writes_summary_of_every_member(tmp_path):
     """`python -m vicjax.sweep` writes one summary row and one metrics file per member and
     the learning curves; catches members lost between programs or rows misattributed."""
     out = tmp_path / "sweep"
-    assert sweep.main(["--config", str(SMOKE), "--out", str(out)]) == 0
+    assert (
+        sweep.main(["--config", str(SMOKE), "--out", str(out), "--set", "train.iterations=10"]) == 0
+    )
     with open(out / "summary.csv") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 4

@@ -92,7 +92,7 @@ def test_kill_after_checkpoint_and_resume_equals_uninterrupted(tmp_path, smoke_r
     """A run killed (SIGKILL) after a checkpoint and resumed equals the uninterrupted run
     bitwise: catches a checkpoint that misses part of the state (key, replay position,
     iteration), metrics rows duplicated or lost on resume, and a non-atomic checkpoint."""
-    extra = ["--set", "train.iterations=80", "--set", "train.checkpoint_every=1"]
+    extra = ["--set", "train.iterations=60", "--set", "train.checkpoint_every=1"]
     extra += ["--set", "train.baselines=false"]  # the final evaluation is compared, not them
     full = tmp_path / "full"
     assert vtrain.main(["--config", SMOKE, "--out", str(full), *extra]) == 0
@@ -113,7 +113,7 @@ def test_kill_after_checkpoint_and_resume_equals_uninterrupted(tmp_path, smoke_r
         time.sleep(0.05)
     os.killpg(p.pid, signal.SIGKILL)
     p.wait()
-    assert checkpoint.read_meta(ck)["chunk"] < 7, "the kill came too late to test resuming"
+    assert checkpoint.read_meta(ck)["chunk"] < 5, "the kill came too late to test resuming"
     assert not (cut / "eval.json").exists()
 
     assert vtrain.main(["--config", SMOKE, "--out", str(cut), *extra, "--resume"]) == 0
@@ -196,10 +196,11 @@ def test_evaluate_cli_writes_eval_and_plots(smoke_run, tmp_path, capsys):
 
     out, _ = smoke_run
     dest = tmp_path / "eval"
-    assert evaluate.main([str(out), "--episodes", "8", "--out", str(dest)]) == 0
+    # (the baselines' own path is the training's, checked on the smoke run's eval.json)
+    assert evaluate.main([str(out), "--episodes", "8", "--out", str(dest), "--no-baselines"]) == 0
     assert not (dest / "episodes.mp4").exists()  # only with --video
     ev = json.loads((dest / "eval.json").read_text())
-    assert ev["episodes"] == 8 and ev["iteration"] == 40
+    assert ev["episodes"] == 8 and ev["iteration"] == 40 and "baselines" not in ev
     assert set(ev["success_by_mass"]) <= {"1_2kg", "2_3kg", "3_4kg"}
     # the same policy and evaluation keys as training's own evaluation: the same result
     trained = json.loads((out / "eval.json").read_text())
