@@ -12,7 +12,7 @@ from vicjax import runner, sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "experiments" / "smoke_sweep.toml"
-pytestmark = pytest.mark.xdist_group("sweep")
+pytestmark = pytest.mark.xdist_group("smoke")  # beside the smoke run: its programs are shared
 
 
 def test_grid_expands_as_written():
@@ -60,7 +60,6 @@ def test_bad_sweep_spec_exits_2_naming_it(tmp_path, sweep_toml, match, capsys):
     assert len(err) == 1 and not (tmp_path / "o").exists()
 
 
-@pytest.mark.xdist_group("smoke")  # its single run shares the smoke run's compiled programs
 def test_member_equals_single_run_and_seeds_differ():
     """Member i of the vmapped program equals the same settings trained alone: catches a
     member trained with another member's hyperparameters or key, or the traced controller
