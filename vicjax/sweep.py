@@ -265,32 +265,14 @@ def write_outputs(
         w.writeheader()
         for m, r in zip(members, rows, strict=True):
             last = r[-1]
-            row = {
-                "member": m.index,
-                "seed": m.seed,
-                **{
-                    k: json.dumps(m.values[k]) if isinstance(m.values[k], list) else m.values[k]
-                    for k in swept
-                },
-                "success_rate": last["success_rate"],
-                "held_rate": last["held_rate"],
-                "episode_reward": last["episode_reward"],
-                "eval_success_rate": last["eval_success_rate"],
-                "eval_held_rate": last["eval_held_rate"],
-                **{
-                    k: last.get(k, "")
-                    for k in (
-                        "eval_random_success_rate",
-                        "eval_best_constant_success_rate",
-                        "best_constant_stiffness",
-                        "learning_gain",
-                        "learning_gain_ci95_low",
-                        "learning_gain_ci95_high",
-                    )
-                },
-                "eval_final_distance_m": last["eval_final_distance_m"],
-                "env_steps": last["env_steps"],
+            swept_values = {
+                k: json.dumps(m.values[k]) if isinstance(m.values[k], list) else m.values[k]
+                for k in swept
             }
+            row = {"member": m.index, "seed": m.seed, **swept_values}
+            # the rest of the columns come from the member's last row (blank where a
+            # setting left them out, e.g. the baselines with train.baselines = false)
+            row.update({k: last.get(k, "") for k in cols[len(row) :]})
             w.writerow(row)
     (out / "sweep.json").write_text(
         json.dumps(
