@@ -5,6 +5,8 @@
 #   bash benchmarks/gpu_session.sh study         # the thesis study (one sweep command)
 #   bash benchmarks/gpu_session.sh perf          # sweep scaling, train throughput, time to 95%
 #   bash benchmarks/gpu_session.sh cache         # time to 95% twice: what the compile cache saves
+#   bash benchmarks/gpu_session.sh code-study    # the thesis-code study (issue 12), resumable:
+#                                                # run again until its summary has every member
 #   bash benchmarks/gpu_session.sh lift-video    # train lift_vic, evaluate it, render its GIF,
 #                                                # then training throughput at 4096 envs
 set -u
@@ -54,6 +56,13 @@ study)
     timeout "${2:-560}" python3 -m vicjax.sweep --config experiments/thesis_study.toml \
         --out /tmp/thesis_study 2>&1 | quiet | tee "$out/study.log" | tail -40
     tar -czf "$out/thesis_study.tar.gz" -C /tmp thesis_study
+    ;;
+code-study)
+    # results/thesis_code_study travels with the working tree, so a second call resumes it
+    timeout "${2:-540}" python3 -m vicjax.sweep --config experiments/thesis_code_study.toml \
+        --out results/thesis_code_study --resume 2>&1 | quiet | tee -a "$out/code_study.log" \
+        | tail -30
+    tar -czf "$out/thesis_code_study.tar.gz" results/thesis_code_study
     ;;
 perf)
     timeout 150 python3 benchmarks/sweep_scaling.py --out "$out/sweep_scaling.json" 2>&1 \

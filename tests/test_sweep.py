@@ -102,7 +102,7 @@ def test_member_equals_single_run_and_seeds_differ():
     assert not np.allclose(a, b)
 
 
-def test_smoke_sweep_writes_summary_of_every_member(tmp_path):
+def test_smoke_sweep_writes_summary_of_every_member(tmp_path, monkeypatch):
     """`python -m vicjax.sweep` writes one summary row and one metrics file per member and
     the learning curves; catches members lost between programs or rows misattributed."""
     out = tmp_path / "sweep"
@@ -117,6 +117,20 @@ def test_smoke_sweep_writes_summary_of_every_member(tmp_path):
     assert all(0.0 <= float(r["eval_success_rate"]) <= 1.0 for r in rows)
     assert len(list((out / "members").glob("member_*.csv"))) == 4
     assert (out / "learning_curves.png").stat().st_size > 10_000
+    # --resume keeps the finished program: nothing is compiled or trained again and the
+    # summary is the same; a changed setting is not taken for done. Catches a resume that
+    # retrains, drops the kept rows, or reuses rows of another config.
+    before = (out / "summary.csv").read_text()
+
+    def no_compile(g):
+        raise AssertionError("resume compiled a finished program")
+
+    args = ["--config", str(SMOKE), "--out", str(out), "--set", "train.iterations=10", "--resume"]
+    monkeypatch.setattr(sweep, "compile_group", no_compile)
+    assert sweep.main(args) == 0
+    assert (out / "summary.csv").read_text() == before
+    with pytest.raises(AssertionError, match="resume compiled"):
+        sweep.main([*args, "--set", "td3.tau=0.0123"])
 
 
 def test_sweep_baselines_per_member_on_the_fake_environment():

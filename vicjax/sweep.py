@@ -7,7 +7,10 @@ roles: members whose static spec and host settings are equal run as ONE jitted p
 `jax.vmap`s the whole training run over them, their `traced` settings (learning rates, noise,
 the stiffness range, the mass range, the controller, ...) stacked; every other key splits them
 into programs that compile side by side. DIR gets `summary.csv` (one row per member),
-per-member metrics, and learning-curve plots with 95% confidence bands over seeds.
+per-member metrics, and learning-curve plots with 95% confidence bands over seeds. After each
+program DIR holds what is done so far; `--resume` skips every program whose members are all
+there with the same resolved config, so a sweep cut off by a time limit goes on where it
+stopped.
 """
 
 from __future__ import annotations
@@ -242,6 +245,8 @@ def write_outputs(
             w = csv.DictWriter(f, fieldnames=runner.METRIC_COLUMNS, extrasaction="ignore")
             w.writeheader()
             w.writerows(r)
+        rec = {"config": vcfg.to_toml(m.config), "rows": r}
+        (out / _record(m)).write_text(json.dumps(rec) + "\n")
     with open(out / "summary.csv", "w", newline="") as f:
         cols = [
             "member",
@@ -288,12 +293,31 @@ def write_outputs(
     )
 
 
+def _record(m: Member) -> Path:
+    return Path("members") / f"member_{m.index:03d}.json"
+
+
+def load_done(out: Path, members: list[Member]) -> dict[int, list[dict]]:
+    """The rows of the members already done in `out` whose resolved config is this one's."""
+    done = {}
+    for m in members:
+        path = out / _record(m)
+        if path.exists():
+            rec = json.loads(path.read_text())
+            if rec["config"] == vcfg.to_toml(m.config):
+                done[m.index] = rec["rows"]
+    return done
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m vicjax.sweep", description=__doc__.split("\n")[0])
     ap.add_argument("--config", required=True)
     ap.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
     ap.add_argument("--out", default=None)
     ap.add_argument("--compile-threads", type=int, default=4, help="programs compiled side by side")
+    ap.add_argument(
+        "--resume", action="store_true", help="keep the programs already done in --out"
+    )
     args = ap.parse_args(argv)
     try:
         cfg = vcfg.load(args.config, args.set)
@@ -309,6 +333,14 @@ def main(argv=None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     print(f"{len(members)} members in {len(groups)} program(s)", flush=True)
+    all_rows: dict[int, list[dict]] = load_done(out, members) if args.resume else {}
+    kept = [g for g in groups if not all(m.index in all_rows for m in g.members)]
+    if len(kept) < len(groups):
+        print(f"resuming: {len(groups) - len(kept)} program(s) already done in {out}", flush=True)
+    groups = kept
+    # the walls of the calls before this one, so sweep.json sums the whole sweep's
+    before = json.loads((out / "sweep.json").read_text()) if all_rows else {}
+    wall0, compile0 = before.get("wall_s", 0.0), before.get("compile_wall_s", 0.0)
     for gi, g in enumerate(groups):
         if g.padding:
             print(
@@ -320,9 +352,8 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     with ThreadPoolExecutor(max(1, min(len(groups), args.compile_threads))) as pool:
         compiled = list(pool.map(compile_group, groups))
-    compile_wall = time.perf_counter() - t0
-    print(f"compiled {len(groups)} program(s) in {compile_wall:.0f} s", flush=True)
-    all_rows: dict[int, list[dict]] = {}
+    print(f"compiled {len(groups)} program(s) in {time.perf_counter() - t0:.0f} s", flush=True)
+    compile_wall = compile0 + time.perf_counter() - t0
     for gi, (g, c) in enumerate(zip(groups, compiled, strict=True)):
         print(f"program {gi + 1}/{len(groups)}: {len(g.members)} members", flush=True)
         for m, r in zip(g.members, run_group(g, compiled=c), strict=True):
@@ -330,8 +361,8 @@ def main(argv=None) -> int:
         # what is done so far survives an interrupted sweep
         done = [m for m in members if m.index in all_rows]
         rows_done = [all_rows[m.index] for m in done]
-        write_outputs(out, done, rows_done, swept, time.perf_counter() - t0, compile_wall)
-    wall = time.perf_counter() - t0
+        write_outputs(out, done, rows_done, swept, wall0 + time.perf_counter() - t0, compile_wall)
+    wall = wall0 + time.perf_counter() - t0
     rows = [all_rows[m.index] for m in members]
     write_outputs(out, members, rows, swept, wall, compile_wall)
     (out / "config.toml").write_text(vcfg.to_toml(cfg))
