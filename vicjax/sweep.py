@@ -315,9 +315,7 @@ def main(argv=None) -> int:
     ap.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
     ap.add_argument("--out", default=None)
     ap.add_argument("--compile-threads", type=int, default=4, help="programs compiled side by side")
-    ap.add_argument(
-        "--resume", action="store_true", help="keep the programs already done in --out"
-    )
+    ap.add_argument("--resume", action="store_true", help="keep the programs already done in --out")
     args = ap.parse_args(argv)
     try:
         cfg = vcfg.load(args.config, args.set)
