@@ -7,6 +7,7 @@
 #   bash benchmarks/gpu_session.sh cache         # time to 95% twice: what the compile cache saves
 #   bash benchmarks/gpu_session.sh code-study    # the thesis-code study (issue 12), resumable:
 #                                                # run again until its summary has every member
+#   bash benchmarks/gpu_session.sh precision     # the precision-lift study (issue 13), resumable
 #   bash benchmarks/gpu_session.sh lift-video    # train lift_vic, evaluate it, render its GIF,
 #                                                # then training throughput at 4096 envs
 set -u
@@ -57,12 +58,14 @@ study)
         --out /tmp/thesis_study 2>&1 | quiet | tee "$out/study.log" | tail -40
     tar -czf "$out/thesis_study.tar.gz" -C /tmp thesis_study
     ;;
-code-study)
-    # results/thesis_code_study travels with the working tree, so a second call resumes it
-    timeout "${2:-540}" python3 -m vicjax.sweep --config experiments/thesis_code_study.toml \
-        --out results/thesis_code_study --resume 2>&1 | quiet | tee -a "$out/code_study.log" \
-        | tail -30
-    tar -czf "$out/thesis_code_study.tar.gz" results/thesis_code_study
+code-study | precision)
+    # a resumable study: its folder under results/ travels with the working tree, so the
+    # next call goes on with the programs not yet done
+    name=$([ "$1" = precision ] && echo precision_lift || echo thesis_code_study)
+    config=$([ "$1" = precision ] && echo precision_lift_study || echo thesis_code_study)
+    timeout "${2:-540}" python3 -m vicjax.sweep --config "experiments/$config.toml" \
+        --out "results/$name" --resume 2>&1 | quiet | tee -a "$out/$name.log" | tail -40
+    tar -czf "$out/$name.tar.gz" "results/$name"
     ;;
 perf)
     timeout 150 python3 benchmarks/sweep_scaling.py --out "$out/sweep_scaling.json" 2>&1 \

@@ -64,3 +64,27 @@ class FakeEnv(E.Environment):
         return state._replace(
             t=t, ret=ret, obs=obs, reward=reward, terminated=terminated, final_obs=obs, metrics=m
         )
+
+
+class MassFakeEnv(FakeEnv):
+    """FakeEnv whose episodes draw a mass in params' mass range and whose reward knows the
+    best constant action per mass: per step -|a_z - z*(m)| - 0.1 (|a_x| + |a_y|), with
+    z*(m) = (m - 2.5) / 1.5 (-1 at 1 kg, +1 at 4 kg); the fixed controller acts as action
+    0. held: |a_z - z*(m)| < 0.3 at the last step. For the comparison's tests: the best
+    constant over 1-4 kg is (0, 0, 0), the oracle per mass is (0, 0, z*(m))."""
+
+    def reset_env(self, key, params):
+        k_mass, k = jax.random.split(key)
+        s = super().reset_env(k, params)
+        mass = jax.random.uniform(k_mass, (), jnp.float32, params.mass_low, params.mass_high)
+        return s._replace(mass=mass, metrics=s.metrics._replace(mass=mass))
+
+    def step_env(self, state, action, params):
+        s = super().step_env(state, action, params)
+        fixed = params.controller == 1  # dynamics.CONTROLLERS.index("fixed")
+        a = jnp.where(fixed, jnp.zeros_like(action), action)
+        miss = jnp.abs(a[2] - (state.mass - 2.5) / 1.5)
+        reward = -miss - 0.1 * (jnp.abs(a[0]) + jnp.abs(a[1]))
+        ret = state.ret + reward
+        m = s.metrics._replace(mass=state.mass, episode_return=ret, held=miss < 0.3)
+        return s._replace(reward=reward, ret=ret, metrics=m, terminated=jnp.zeros((), bool))

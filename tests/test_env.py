@@ -92,10 +92,12 @@ def test_success_terminates_and_step_50_truncates():
     assert np.all(nxt.reward > 1900)
     assert np.all(nxt.t == 0)  # reset inside step
     np.testing.assert_array_equal(nxt.metrics.episode_length, 1)
-    # one step before the limit, far from a goal: truncated, not terminated, and bootstrappable
+    # one step before the limit, far from a goal: the rich observation carries the time, so
+    # the limit is part of the task: a termination, not a truncation (the wrapper's choice
+    # for a time-free observation is tested on the fake environment, test_trainer.py)
     late = s._replace(t=jnp.full((N,), 49, jnp.int32))
     nxt = step(late, jnp.ones((N, 3)), p)
-    assert np.all(nxt.truncated) and not np.any(nxt.terminated)
+    assert np.all(nxt.terminated) and not np.any(nxt.truncated)
     assert np.all(nxt.t == 0) and np.all(nxt.metrics.episode_length == 50)
     assert not np.allclose(nxt.final_obs, nxt.obs)  # obs is the new episode's, final_obs the last
     # a mid-episode step neither terminates nor truncates and keeps counting
@@ -129,7 +131,7 @@ def test_held_success_needs_the_last_steps_within_the_radius():
     np.testing.assert_array_equal(away.metrics.settle_steps, 5)
     # a time limit ends it; the next episode starts with nothing reached
     late = step(s._replace(t=jnp.full((N,), 49, jnp.int32)), jnp.ones((N, 3)), p)
-    assert np.all(late.truncated) and np.all(late.metrics.held)
+    assert np.all(late.terminated) and np.all(late.metrics.held)  # time observed: terminal
     assert not np.any(late.reached) and np.all(late.streak == 0)
 
 

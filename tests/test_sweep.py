@@ -143,7 +143,8 @@ def test_sweep_baselines_per_member_on_the_fake_environment():
     cfg = vcfg.load(SMOKE, ["train.baselines=true", "train.baseline_grid=2"])
     members = sweep.expand(cfg)
     (g,) = [sweep.prepare(m, env=FakeEnv(cfg.spec().env)) for m in sweep.group(members)]
-    rows = sweep.run_group(g, log=lambda *a: None)
+    rows, comparison = sweep.run_group(g, log=lambda *a: None)
+    assert comparison is None  # the thesis's lift: runner.baselines, not the comparison
     assert len(rows) == len(members) == 4
     for r in rows:
         last = r[-1]

@@ -123,6 +123,23 @@ def test_auto_reset_wrapper_truncates_and_resets():
     assert not np.any(one.truncated)
 
 
+def test_time_limit_terminates_when_the_observation_carries_time():
+    """With the time in the observation (obs = "rich") the time limit is part of the task: the
+    wrapper reports it as a termination (no bootstrap), and a time-free observation as a
+    truncation. Catches the critic bootstrapping from t/T = 1, a state it never trains on
+    (Pardo et al. 2018), and the rule applied to the wrong observation."""
+    for obs, terminal in (("rich", True), ("thesis", False)):
+        env = FakeEnv(E.EnvConfig(num_envs=B, episode_steps=T, obs=obs))
+        p = E.EnvParams()
+        s = env.reset(jax.random.PRNGKey(1), p)
+        s = s._replace(uid=jnp.full((B,), 0.75), t=jnp.full((B,), T - 1, jnp.int32))
+        nxt = env.step(s, jnp.zeros((B, 3)), p)
+        assert np.all(nxt.terminated == terminal) and np.all(nxt.truncated == (not terminal))
+        assert np.all(nxt.metrics.done)
+        mid = env.step(s._replace(t=jnp.zeros((B,), jnp.int32)), jnp.zeros((B, 3)), p)
+        assert not np.any(mid.terminated | mid.truncated)
+
+
 def test_every_evaluation_policy_sees_the_same_episodes(trained):
     """Learned, constant and random policies evaluated with one key meet the same episodes
     (here: the same episode ids); the constant policy acts its constant, the random one

@@ -114,6 +114,15 @@ class EnvSection:
     drop_dist: float = _f(0.03, "traced", 0.0, 0.5, lo_open=True)
     end_on_success: bool = _f(True, "traced", doc="thesis: the first arrival ends the episode")
     hold_steps: int = _f(5, "traced", 1, 10_000, doc="held: within success_dist this long")
+    task: str = _f(
+        "thesis", "static", choices=vic_env.TASK_KINDS,
+        doc="thesis: the thesis's reward and success; precision: the precision lift (held "
+        "within success_dist to the end, a bonus per step held, a cost per kN/m of stiffness)",
+    )  # fmt: skip
+    hold_bonus: float = _f(10.0, "traced", 0.0, 1e6, doc="precision: reward per step held")
+    stiffness_cost: float = _f(
+        1.0, "traced", 0.0, 1e6, doc="precision: cost per step per kN/m of mean translational K"
+    )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -178,6 +187,7 @@ class Config:
             law=e.law,
             servo=e.servo,
             settle_dt=e.settle_dt,
+            task=e.task,
         )
         td3 = TD3Config(
             obs_dim=env.obs_dim,
@@ -239,6 +249,8 @@ class Config:
             controller=dyn.CONTROLLERS.index(e.controller),
             end_on_success=e.end_on_success,
             hold_steps=e.hold_steps,
+            hold_bonus=e.hold_bonus,
+            stiffness_cost=e.stiffness_cost,
         )
         td3 = TD3Hparams(
             actor_lr=t.lr,
@@ -364,6 +376,11 @@ def _check_rules(cfg: Config) -> None:
         )
     if e.law == "thesis_code":
         _check_code_stiffness(e)
+    if e.task == "precision" and e.end_on_success:
+        raise ConfigError(
+            "env.end_on_success must be false with env.task = 'precision' (the precision lift "
+            "is held to the end of the episode)"
+        )
     if e.payload_comp > 0.0 and e.interface != "admittance":
         raise ConfigError(
             f"env.payload_comp ({e.payload_comp:g}) is the joint servos' payload feedforward and "

@@ -48,6 +48,11 @@ from vicjax._mjx import mjx
 
 TASKS = dyn.PHASES  # ("approach", "lift")
 OBS_MODES = ("thesis", "rich")
+# What an episode asks (the lift only): "thesis" is the thesis's reward and success; "precision"
+# is the precision lift (`PrecisionLiftTask`): the cube of unknown mass must be brought to the
+# goal and HELD there within success_dist to the end of the episode, and every step pays for
+# the stiffness used, so the cheapest K that holds depends on the mass.
+TASK_KINDS = ("thesis", "precision")
 GOAL_MODES = ("thesis", "random")
 WORKSPACE_LOW = (0.30, -0.22, 0.02)
 WORKSPACE_HIGH = (0.70, 0.22, 0.47)
@@ -85,6 +90,15 @@ class EnvConfig:
     law: str = "thesis_text"  # the admittance law: the thesis's text (SPEC 2) or code (SPEC 2b)
     servo: str = "plain"  # the arm's joint position servos (robot.SERVOS)
     settle_dt: float = 0.0  # s the joint target is held at q_c after the move (admittance)
+    task: str = "thesis"  # TASK_KINDS
+
+    @property
+    def time_observed(self) -> bool:
+        """The observation carries the time (rich: the elapsed fraction of the episode). Then
+        the time limit is part of the task and ends it as a termination (the value of the
+        last step is exact, Pardo et al. 2018); without time it is a truncation that the
+        learner bootstraps through."""
+        return self.obs == "rich"
 
     @property
     def substeps(self) -> int:
@@ -120,6 +134,7 @@ def check_config(cfg: EnvConfig) -> None:
         ("env.goal", cfg.goal, GOAL_MODES),
         ("env.law", cfg.law, LAWS),
         ("env.servo", cfg.servo, SERVOS),
+        ("env.task", cfg.task, TASK_KINDS),
     ):
         if value not in allowed:
             raise ValueError(f"{field} must be one of {list(allowed)}, got {value!r}")
@@ -134,6 +149,11 @@ def check_config(cfg: EnvConfig) -> None:
                 f"env.physics_dt ({cfg.physics_dt} s); {ratio:.6g} is not an integer"
                 + (" >= 1" if least else "")
             )
+    if cfg.task == "precision" and cfg.phase != "lift":
+        raise ValueError(
+            f"env.task = 'precision' is the precision lift and needs env.phase = 'lift', "
+            f"got {cfg.phase!r}"
+        )
     if cfg.interface != "admittance":
         # the torque law is one law, applied at every physics step: no servo, no settle
         for field, value, default in (
@@ -188,6 +208,10 @@ class EnvParams(NamedTuple):
     # the stricter "held" success can tell a hold from a pass-through.
     end_on_success: Any = True
     hold_steps: Any = 5  # held: within success_dist at the last step and the hold_steps before
+    # The precision lift's reward (env.task = "precision"): hold_bonus per step within
+    # success_dist, minus stiffness_cost per step per kN/m of the mean translational K
+    hold_bonus: float = 10.0
+    stiffness_cost: float = 1.0
 
 
 class StepMetrics(NamedTuple):
@@ -272,13 +296,16 @@ class Environment:
     def _step_and_reset(self, state, action, params):
         key, k_reset = jax.random.split(state.key)
         s = self.step_env(state._replace(key=key), action, params)
-        truncated = (s.t >= self.cfg.episode_steps) & ~s.terminated
-        done = s.terminated | truncated
+        timeout = (s.t >= self.cfg.episode_steps) & ~s.terminated
+        observed = getattr(self.cfg, "time_observed", False)  # (a fake env's config may lack it)
+        terminated = s.terminated | (timeout & observed)
+        truncated = timeout & (not observed)
+        done = terminated | truncated
         fresh = self.reset_env(k_reset, params)
         nxt = jax.tree.map(lambda a, b: jnp.where(done, a, b), fresh, s)
         return nxt._replace(
             reward=s.reward,
-            terminated=s.terminated,
+            terminated=terminated,
             truncated=truncated,
             final_obs=s.obs,
             metrics=s.metrics._replace(done=done),
@@ -318,6 +345,22 @@ class LiftTask:
     def payload(mass):
         return mass  # the arm carries the cube
 
+    @staticmethod
+    def reward(diff, arrived, near, stiffness, params: EnvParams):
+        return thesis_reward(diff, arrived, params)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class PrecisionLiftTask(LiftTask):
+    """The precision lift: the thesis's lift start and goal, but the episode runs to its time
+    limit (env.end_on_success = false, checked by the config) and its reward is
+    `precision_reward`: distance, a bonus for every step held within success_dist, and a cost
+    on the stiffness used. Its success is the "held" one (StepMetrics.held)."""
+
+    @staticmethod
+    def reward(diff, arrived, near, stiffness, params: EnvParams):
+        return precision_reward(diff, near, stiffness, params)
+
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class ApproachTask:
@@ -342,6 +385,10 @@ class ApproachTask:
     @staticmethod
     def payload(mass):
         return jnp.zeros_like(mass)  # the open gripper carries nothing
+
+    @staticmethod
+    def reward(diff, arrived, near, stiffness, params: EnvParams):
+        return thesis_reward(diff, arrived, params)
 
 
 # ---- interfaces: how the law's output reaches the arm -----------------------------------------
@@ -480,13 +527,18 @@ class UR5Env(Environment):
 
     cfg: EnvConfig
     robot: robot.Robot
-    task: LiftTask | ApproachTask
+    task: LiftTask | PrecisionLiftTask | ApproachTask
     interface: AdmittanceInterface | ThesisCodeAdmittance | TorqueInterface
 
     @classmethod
     def create(cls, cfg: EnvConfig) -> UR5Env:
         check_config(cfg)
-        task = LiftTask(cfg.goal) if cfg.phase == "lift" else ApproachTask()
+        if cfg.phase == "approach":
+            task = ApproachTask()
+        elif cfg.task == "precision":
+            task = PrecisionLiftTask(cfg.goal)
+        else:
+            task = LiftTask(cfg.goal)
         if cfg.interface == "torque":
             iface = TorqueInterface()
         elif cfg.law == "thesis_code":
@@ -566,7 +618,8 @@ class UR5Env(Environment):
         dropped = ~diverged & self.task.dropped(self, d, p, params)
         near = (dist <= params.success_dist) & ~dropped & ~diverged
         arrived = near & ~state.reached  # the first entry: the thesis's bonus, once
-        reward = jnp.where(diverged, 0.0, thesis_reward(diff, arrived, params))
+        k = self.interface.stiffness(params.controller, action, params)
+        reward = jnp.where(diverged, 0.0, self.task.reward(diff, arrived, near, k, params))
         terminated = (arrived & params.end_on_success) | dropped | diverged
         t = state.t + 1
         ret = state.ret + reward
@@ -704,3 +757,17 @@ def thesis_reward(diff, success, params: EnvParams):
         + params.axis_bonus * (jnp.abs(diff[1]) < params.axis_tol)
     )
     return -params.dist_scale * jnp.linalg.norm(diff) + jnp.where(success, bonus, 0.0)
+
+
+def precision_reward(diff, near, stiffness, params: EnvParams):
+    """The precision lift's reward per step (env.task = "precision"), three named terms:
+    distance -dist_scale |x_d - p| (the thesis's), hold +hold_bonus while within success_dist,
+    and stiffness -stiffness_cost mean(|k_x|, |k_y|, |k_z|) / (1 kN/m): compliance is paid for, as
+    in variable-impedance learning since Buchli et al. (2011), so the cheapest stiffness that
+    holds the cube (about m g / success_dist in z under the torque interface) depends on the
+    mass. diff = x_d - p (3,), stiffness (3,) N/m."""
+    return (
+        -params.dist_scale * jnp.linalg.norm(diff)
+        + params.hold_bonus * near
+        - params.stiffness_cost * jnp.mean(jnp.abs(stiffness)) / 1000.0
+    )

@@ -324,17 +324,22 @@ def _paired_gain(a: np.ndarray, b: np.ndarray) -> dict:
 def baselines(progs: Programs, actor, hyper: Hyper, key, n: int, grid: int) -> dict:
     """The learned policy against the baselines on the same episodes: uniform random actions
     and the best constant action (a constant stiffness per axis) on a grid of `grid` values
-    per axis over [-1, 1], best by the thesis's success rate (ties: held rate, then reward).
+    per axis over [-1, 1], best by the thesis's success rate (ties: held rate, then reward;
+    the precision lift: by return alone). A sweep of the precision lift uses
+    `vicjax.compare` instead (one set of episodes for all members, the per-mass oracle).
     "Learning gain" = learned - best constant per episode, mean with a 95% CI, for success,
     held and reward. For a sweep every value is a list over members."""
     members = key.shape[0] if progs.members else None
     learned = _outcomes(episodes(progs, actor, hyper, key, n)[1])
     rnd = _outcomes(episodes(progs, actor, hyper, key, n, policy(progs, 2, None, members))[1])
     values = np.linspace(-1.0, 1.0, grid)
+    # the task's own metric first: the precision lift is judged by its return (which pays for
+    # holding and for stiffness), the thesis's tasks by success, then held, then return
+    order = ("reward",) if progs.spec.env.task == "precision" else ("success", "held", "reward")
     best, best_score, best_action = None, None, None
     for a in itertools.product(values, repeat=progs.spec.td3.act_dim):
         out = _outcomes(episodes(progs, actor, hyper, key, n, policy(progs, 1, a, members))[1])
-        score = np.stack([out["success"].mean(-1), out["held"].mean(-1), out["reward"].mean(-1)])
+        score = np.stack([out[k].mean(-1) for k in order])
         if best is None:
             best, best_score = out, score
             best_action = np.broadcast_to(np.asarray(a), score.shape[1:] + (len(a),)).copy()

@@ -30,8 +30,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from vicjax import compare, parallel, plots, runner
 from vicjax import config as vcfg
-from vicjax import parallel, plots, runner
 from vicjax.trainer import Hyper, make_trainer
 
 
@@ -176,9 +176,12 @@ def compile_group(g: Group) -> runner.Programs:
     return g.progs.compile(g.keys, g.hyper)
 
 
-def run_group(g: Group, log=print, compiled: runner.Programs | None = None) -> list[list[dict]]:
-    """Trains every member of one group at once; returns per-member lists of chunk rows and
-    puts each member's greedy evaluation in its last row."""
+def run_group(
+    g: Group, log=print, compiled: runner.Programs | None = None
+) -> tuple[list[list[dict]], dict | None]:
+    """Trains every member of one group at once; returns per-member lists of chunk rows, each
+    member's greedy evaluation in its last row, and the group's comparison (the precision
+    lift's `compare.compare` with train.baselines on, else None)."""
     progs = compiled or g.progs
     cfg = g.config
     spec = progs.spec
@@ -206,8 +209,15 @@ def run_group(g: Group, log=print, compiled: runner.Programs | None = None) -> l
         )
     n_eval = cfg.train.eval_episodes
     sums = runner.evaluate(progs, ts.td3.actor, g.hyper, g.eval_keys, n_eval)
-    base = None
-    if cfg.train.baselines:
+    base = comparison = None
+    precision = spec.env.task == "precision"
+    if cfg.train.baselines and precision:
+        # every member on the first member's episodes, against the constants, the per-mass
+        # oracle, fixed and random on the same ones, by the task's return
+        comparison = compare.compare(
+            progs, ts.td3.actor, g.hyper, g.eval_keys[0], n_eval, cfg.train.baseline_grid
+        )
+    elif cfg.train.baselines:
         base = runner.baselines(
             progs, ts.td3.actor, g.hyper, g.eval_keys, n_eval, cfg.train.baseline_grid
         )
@@ -223,11 +233,23 @@ def run_group(g: Group, log=print, compiled: runner.Programs | None = None) -> l
                 learning_gain_ci95_low=gain["ci95"][0][i],
                 learning_gain_ci95_high=gain["ci95"][1][i],
             )
+        if comparison is not None:
+            c = comparison["members"][i]
+            for name in ("best_constant", "oracle"):
+                gain = c["gain"][name]["reward"]["all"]
+                rows[i][-1].update(
+                    {
+                        f"eval_{name}_reward": comparison[name]["reward"],
+                        f"gain_vs_{name}": gain["mean"],
+                        f"gain_vs_{name}_ci95_low": gain["ci95"][0],
+                        f"gain_vs_{name}_ci95_high": gain["ci95"][1],
+                    }
+                )
         rows[i][-1]["eval_success_rate"] = s["success_rate"]
         rows[i][-1]["eval_held_rate"] = s["held_rate"]
         rows[i][-1]["eval_episode_reward"] = s["episode_reward"]
         rows[i][-1]["eval_final_distance_m"] = s["final_distance_m"]
-    return rows
+    return rows, comparison
 
 
 def write_outputs(
@@ -264,6 +286,15 @@ def write_outputs(
             "learning_gain_ci95_low",
             "learning_gain_ci95_high",
             "eval_final_distance_m",
+            "eval_episode_reward",
+            "eval_best_constant_reward",
+            "gain_vs_best_constant",
+            "gain_vs_best_constant_ci95_low",
+            "gain_vs_best_constant_ci95_high",
+            "eval_oracle_reward",
+            "gain_vs_oracle",
+            "gain_vs_oracle_ci95_low",
+            "gain_vs_oracle_ci95_high",
             "env_steps",
         ]
         w = csv.DictWriter(f, fieldnames=cols)
@@ -354,8 +385,16 @@ def main(argv=None) -> int:
     compile_wall = compile0 + time.perf_counter() - t0
     for gi, (g, c) in enumerate(zip(groups, compiled, strict=True)):
         print(f"program {gi + 1}/{len(groups)}: {len(g.members)} members", flush=True)
-        for m, r in zip(g.members, run_group(g, compiled=c), strict=True):
+        group_rows, comparison = run_group(g, compiled=c)
+        for m, r in zip(g.members, group_rows, strict=True):
             all_rows[m.index] = r
+        if comparison is not None:
+            out.mkdir(parents=True, exist_ok=True)
+            comparison["member_index"] = [m.index for m in g.members]
+            comparison["member_values"] = [{"seed": m.seed, **m.values} for m in g.members]
+            name = f"comparison_{g.members[0].index:03d}.json"
+            (out / name).write_text(json.dumps(comparison, indent=1) + "\n")
+            print(compare.table(comparison), flush=True)
         # what is done so far survives an interrupted sweep
         done = [m for m in members if m.index in all_rows]
         rows_done = [all_rows[m.index] for m in done]

@@ -293,7 +293,8 @@ class Trainer:
             # the observation the step reached, not the next episode's first: a time limit
             # is bootstrapped through from where the episode really got to
             next_obs=env_state.final_obs,
-            terminated=env_state.terminated.astype(jnp.float32),  # never a time limit
+            # a time limit is terminal only where the observation carries the time
+            terminated=env_state.terminated.astype(jnp.float32),
         )
         replay = replay_add(ts.replay, transitions)
         td3_state, learner = self._updates(ts.td3, replay, keys.update, hyper, warm)

@@ -1,0 +1,111 @@
+"""The precision lift's comparison (vicjax.compare) on a fake environment whose best constant
+and per-mass oracle are known in closed form (tests/fakes.py MassFakeEnv), and its place in a
+sweep. No MuJoCo: the comparison's bookkeeping, not the physics."""
+
+import jax
+import numpy as np
+import pytest
+from fakes import MassFakeEnv
+from test_sweep import SMOKE
+
+from vicjax import compare, sweep
+from vicjax import config as vcfg
+
+LEVELS = 5
+T = 10  # smoke_sweep's episode_steps
+
+
+def z_star(m):
+    return (np.asarray(m) - 2.5) / 1.5
+
+
+@pytest.fixture(scope="module")
+def compared():
+    cfg = vcfg.load(SMOKE)  # 4 members: seeds [0, 1] x controller [vic, pd]
+    (g,) = [
+        sweep.prepare(m, env=MassFakeEnv(cfg.spec().env)) for m in sweep.group(sweep.expand(cfg))
+    ]
+    ts = g.progs.init(g.keys, g.hyper)
+    return g, ts, compare.compare(g.progs, ts.td3.actor, g.hyper, g.eval_keys[0], 64, LEVELS)
+
+
+def test_every_constant_is_evaluated_as_itself_on_the_shared_episodes(compared):
+    """The grid is spread over the member slots (25 constants + fixed + random over 4 slots,
+    the last round padded): each constant's return must be the closed form for its own
+    action on the comparison's episodes. Catches a constant evaluated in another slot's
+    place, the padding counted, and episodes that differ between slots."""
+    _, _, c = compared
+    mass = np.asarray(c["mass_kg"])
+    assert c["episodes"] == len(mass) == 64
+    for a, got in zip(c["grid"]["actions"], c["grid"]["reward"], strict=True):
+        want = np.mean(T * (-np.abs(a[2] - z_star(mass)) - 0.1 * (abs(a[0]) + abs(a[1]))))
+        assert got == pytest.approx(want, rel=1e-4, abs=1e-3)
+    assert c["fixed"]["reward"] == pytest.approx(np.mean(-T * np.abs(z_star(mass))), rel=1e-4)
+    assert c["random"]["reward"] < c["best_constant"]["reward"]
+
+
+def test_best_constant_and_per_mass_oracle(compared):
+    """Best constant over 1-4 kg: a_z = 0 (the median of z*), a_x = a_y = 0; the oracle picks,
+    per 0.25 kg bin, the grid's z nearest that bin's z*(m) and is at least as good as any
+    single constant, overall and per mass bin. Catches the oracle chosen over all masses,
+    by the wrong metric, or the bins misassigned."""
+    _, _, c = compared
+    actions = np.asarray(c["grid"]["actions"])
+    np.testing.assert_allclose(actions[c["best_constant"]["index"]], 0.0, atol=1e-6)
+    spacing = 2.0 / (LEVELS - 1)
+    for b in c["oracle"]["bins"]:
+        a = actions[b["constant"]]
+        assert a[0] == a[1] == 0.0
+        assert abs(a[2] - z_star(np.mean(b["mass_kg"]))) <= spacing / 2 + 1 / 12 + 1e-6
+    assert c["oracle"]["reward"] >= c["best_constant"]["reward"]
+    for name, o in c["oracle"]["by_mass"].items():
+        assert o["reward"] >= c["best_constant"]["by_mass"][name]["reward"] - 1e-9
+    assert c["oracle"]["reward"] > c["best_constant"]["reward"] + 1.0  # the mass matters here
+
+
+def test_gains_are_paired_per_member(compared):
+    """Each member's gain over a baseline is its own return minus the baseline's on the same
+    episodes; the learned stiffness per mass bin is the member's own (the fake's frames
+    record the action). Catches gains computed against another member's returns."""
+    g, ts, c = compared
+    assert len(c["members"]) == len(g.members)
+    returns = [m["learned"]["reward"] for m in c["members"]]
+    assert len(set(np.round(returns, 6))) > 1  # four different untrained actors
+    for m in c["members"]:
+        for base in ("best_constant", "oracle", "fixed", "random"):
+            gain = m["gain"][base]["reward"]["all"]
+            assert gain["mean"] == pytest.approx(
+                m["learned"]["reward"] - c[base]["reward"], abs=1e-3
+            )
+            assert gain["ci95"][0] <= gain["mean"] <= gain["ci95"][1]
+        assert set(m["stiffness_by_mass_n_per_m"]) == {"1_2kg", "2_3kg", "3_4kg"}
+
+
+def test_members_must_share_the_environment(compared):
+    g, ts, _ = compared
+    env = g.hyper.env._replace(mass_high=g.hyper.env.mass_high.at[1].set(3.0))
+    with pytest.raises(ValueError, match="member 1 differs in .*mass_high"):
+        compare.check_shared_env(g.hyper._replace(env=env), len(g.members))
+    compare.check_shared_env(g.hyper, len(g.members))  # controllers differ: allowed
+
+
+def test_sweep_of_the_precision_lift_writes_the_comparison(tmp_path):
+    """A precision-lift sweep with baselines puts every member's gains over the best constant
+    and the oracle in its summary row and the seed table names each variant."""
+    sets = ['env.task="precision"', "env.end_on_success=false", "train.baselines=true",
+            "train.baseline_grid=3"]  # fmt: skip
+    cfg = vcfg.load(SMOKE, sets)
+    (g,) = [
+        sweep.prepare(m, env=MassFakeEnv(cfg.spec().env)) for m in sweep.group(sweep.expand(cfg))
+    ]
+    rows, comparison = sweep.run_group(g, log=lambda *a: None)
+    assert comparison is not None and len(comparison["members"]) == 4
+    for r, m in zip(rows, comparison["members"], strict=True):
+        assert r[-1]["gain_vs_best_constant"] == m["gain"]["best_constant"]["reward"]["all"]["mean"]
+        assert r[-1]["gain_vs_oracle_ci95_low"] <= r[-1]["gain_vs_oracle"]
+    comparison["member_values"] = [{"seed": m.seed, **m.values} for m in g.members]
+    summary = compare.seed_summary(comparison)
+    assert set(summary) == {"env.controller=vic", "env.controller=pd"}
+    assert all(s["reward"]["seeds"] == 2 for s in summary.values())
+    assert "| env.controller=vic |" in compare.table(comparison)
+    jax.clear_caches()

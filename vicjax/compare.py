@@ -1,0 +1,336 @@
+"""The value of a learned, varying stiffness, measured: every policy on one set of episodes.
+
+Owns the precision lift's comparison (issue 13). On ONE set of episodes (the same masses,
+starts and goals for every policy, drawn from one key) it evaluates:
+
+- each member's learned greedy policy (vic, or pd: whatever the member trained);
+- every constant stiffness of a grid under the `vic` law (the model-based impedance law with a
+  constant action): K_x = K_y on `levels` values and K_z on `levels` values over the member's
+  k_range, `levels`^2 constants in all (gravity acts along z alone, so the horizontal axes
+  share a stiffness);
+- the thesis's `fixed` controller (K = k_fixed on every axis) and uniform random actions.
+
+From these it derives, on the task's own metric (the episode return, which the learner
+maximises):
+- the best constant: the one constant with the highest mean return over the whole mass range;
+- the per-mass oracle: for each mass bin of ORACLE_BIN_KG, the constant with the highest mean
+  return in that bin (a constant chosen knowing the mass to 0.25 kg: an upper bound for any
+  constant stiffness);
+and, per member, the paired per-episode gain of the learned policy over each of them (mean and
+95% CI), overall and per mass bin, with the learned stiffness per mass bin and against time.
+
+Constants do not depend on a member's training, so the grid is spread over the program's
+member slots (slot i evaluates constant i, i + M, ...): a sweep of M members pays for
+levels^2 / M evaluation rounds, not levels^2 per member. That needs every member's
+environment to be the same apart from the controller (checked: `ValueError` naming the field).
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from vicjax import dynamics as dyn
+from vicjax.runner import Programs
+from vicjax.trainer import BIN_NAMES, MASS_BINS, Hyper, Policy, mass_bins
+
+ORACLE_BIN_KG = 0.25
+
+
+def _slot(tree, i):
+    return jax.tree.map(lambda x: x[i], tree)
+
+
+def _stack(trees):
+    return jax.tree.map(lambda *xs: jnp.stack(xs), *trees)
+
+
+def check_shared_env(hyper: Hyper, members: int) -> None:
+    """Every member's environment parameters equal member 0's, the controller apart."""
+    ref = _slot(hyper.env, 0)._replace(controller=0)
+    for i in range(1, members):
+        env = _slot(hyper.env, i)._replace(controller=0)
+        paths = jax.tree_util.tree_flatten_with_path(env)[0]
+        for (path, a), b in zip(paths, jax.tree.leaves(ref), strict=True):
+            if not np.array_equal(np.asarray(a), np.asarray(b)):
+                name = jax.tree_util.keystr(path)
+                raise ValueError(
+                    f"the comparison puts every member on the same episodes and needs equal "
+                    f"environments apart from env.controller; member {i} differs in {name}"
+                )
+
+
+def grid_actions(levels: int) -> np.ndarray:
+    """(levels^2, 3) constant actions: K_x = K_y on `levels` values, K_z on `levels`."""
+    v = np.linspace(-1.0, 1.0, levels)
+    return np.array([[a, a, z] for a in v for z in v], np.float32)
+
+
+def _rounds(progs: Programs, actor, hyper: Hyper, key, n: int, pol: Policy):
+    """The learned/constant/random evaluation of every member slot on the episodes of `key`
+    (one per slot), in rounds of num_envs; returns (end metrics, stiffness (T, E, 3), live)
+    with a leading member axis."""
+    rounds = math.ceil(n / progs.spec.num_envs)
+    keys = jax.vmap(lambda k: jax.random.split(k, rounds), out_axes=1)(key)
+    ends, ks, lives = [], [], []
+    for k in keys:
+        ev = jax.device_get(progs.evaluate(actor, k, hyper, pol))
+        ends.append(ev.end)
+        ks.append(np.asarray(ev.frames.stiffness))
+        lives.append(np.asarray(ev.live))
+    # ends are (members, B, ...): episodes on axis 1; frames (members, T, B, ...): on axis 2
+    end = jax.tree.map(lambda *xs: np.concatenate(xs, axis=1), *ends)
+    return end, np.concatenate(ks, axis=2), np.concatenate(lives, axis=2)
+
+
+def _outcome(end) -> dict[str, np.ndarray]:
+    return {
+        "reward": np.asarray(end.episode_return, np.float64),
+        "held": np.asarray(end.held, np.float64),
+        "success": np.asarray(end.success, np.float64),
+    }
+
+
+def _gain(a: np.ndarray, b: np.ndarray, mask=None) -> dict:
+    """Mean of a - b over the paired episodes (where mask), with its 95% CI."""
+    d = a - b if mask is None else (a - b)[mask]
+    n = d.size
+    mean = float(d.mean()) if n else float("nan")
+    half = 1.96 * float(d.std(ddof=1)) / math.sqrt(n) if n > 1 else float("nan")
+    return {"mean": mean, "ci95": [mean - half, mean + half], "episodes": int(n)}
+
+
+def compare(progs: Programs, actor, hyper: Hyper, key, n: int, levels: int) -> dict:
+    """Every policy of the module docstring on the episodes of `key` (one PRNG key, shared by
+    every member slot of the member-vmapped `progs`). JSON-ready dict; arrays are per member
+    where a member axis is named."""
+    if not progs.members:
+        raise ValueError("compare needs a member-vmapped program (a sweep group)")
+    m = jax.tree.leaves(hyper)[0].shape[0]
+    check_shared_env(hyper, m)
+    shared = jnp.broadcast_to(key, (m, *key.shape))
+    act_dim = progs.spec.td3.act_dim
+
+    def pols(kind, actions):
+        return Policy(jnp.full((m,), kind, jnp.int32), jnp.asarray(actions, jnp.float32))
+
+    learned_end, learned_k, live = _rounds(
+        progs, actor, hyper, shared, n, pols(Policy.LEARNED, np.zeros((m, act_dim)))
+    )
+    learned = _outcome(learned_end)
+    mass = np.asarray(learned_end.mass[0], np.float64)  # the same episodes in every slot
+
+    # the rest run under member 0's environment with a per-slot controller
+    ref = jax.tree.map(lambda x: jnp.broadcast_to(x[0], x.shape), hyper)
+    vic, fixed = dyn.CONTROLLERS.index("vic"), dyn.CONTROLLERS.index("fixed")
+    actions = grid_actions(levels)
+    jobs = [(vic, Policy.CONSTANT, a) for a in actions]
+    jobs += [(fixed, Policy.CONSTANT, np.zeros(act_dim)), (vic, Policy.RANDOM, np.zeros(act_dim))]
+    results = []
+    for start in range(0, len(jobs), m):
+        batch = jobs[start : start + m]
+        batch = batch + [batch[-1]] * (m - len(batch))  # idle slots repeat the last job
+        ctrl = jnp.asarray([j[0] for j in batch], jnp.int32)
+        h = ref._replace(env=ref.env._replace(controller=ctrl))
+        pol = Policy(
+            jnp.asarray([j[1] for j in batch], jnp.int32),
+            jnp.asarray(np.stack([j[2] for j in batch]), jnp.float32),
+        )
+        end, _, _ = _rounds(progs, actor, h, shared, n, pol)
+        out = _outcome(end)
+        results += [{k: v[i] for k, v in out.items()} for i in range(m)]
+    grid = {k: np.stack([r[k] for r in results[: len(actions)]]) for k in learned}  # (A, E)
+    fixed_out, random_out = results[len(actions)], results[len(actions) + 1]
+
+    # the best constant over the range, and the oracle per fine mass bin, by mean return
+    best = int(grid["reward"].mean(1).argmax())
+    best_out = {k: v[best] for k, v in grid.items()}
+    edges = np.arange(
+        math.floor(mass.min() / ORACLE_BIN_KG), math.ceil(mass.max() / ORACLE_BIN_KG) + 1
+    ) * ORACLE_BIN_KG  # fmt: skip
+    fine = np.clip(np.searchsorted(edges, mass, side="right") - 1, 0, len(edges) - 2)
+    oracle_idx = np.zeros(len(mass), int)
+    oracle_bins = []
+    for b in range(len(edges) - 1):
+        sel = fine == b
+        if sel.any():
+            i = int(grid["reward"][:, sel].mean(1).argmax())
+            oracle_idx[sel] = i
+            oracle_bins.append({"mass_kg": [float(edges[b]), float(edges[b + 1])], "constant": i})
+    oracle_out = {k: v[oracle_idx, np.arange(len(mass))] for k, v in grid.items()}
+
+    law = jax.device_get(ref.env.law)
+    lo, hi = np.asarray(law.k_low)[0], np.asarray(law.k_high)[0]
+    k_grid = lo + 0.5 * (actions + 1.0) * (hi - lo)  # N/m under the vic law (thesis_text)
+    if progs.spec.env.law == "thesis_code":
+        k_grid = actions * np.asarray(ref.env.code.k_high)[0] * dyn.CM_PER_M
+    coarse = np.asarray(mass_bins(mass))  # (E, bins) one-hot of BIN_NAMES
+
+    def rates(o, mask=None):
+        return {
+            k: float(v.mean()) if mask is None else float(v[mask].mean()) if mask.any() else None
+            for k, v in o.items()
+        }
+
+    def by_bin(o):
+        return {name: rates(o, coarse[:, b] > 0) for b, name in enumerate(BIN_NAMES)}
+
+    baselines = {"best_constant": best_out, "oracle": oracle_out, "fixed": fixed_out,
+                 "random": random_out}  # fmt: skip
+    per_member = []
+    for i in range(m):
+        own = {k: v[i] for k, v in learned.items()}
+        w = live[i].astype(float)  # (T, E)
+        k_bins = {}
+        k_time = {}
+        for b, name in enumerate(BIN_NAMES):
+            sel = coarse[:, b] > 0
+            ww = w[:, sel]
+            if ww.sum() > 0:
+                kk = learned_k[i][:, sel]
+                k_bins[name] = [float((kk[..., a] * ww).sum() / ww.sum()) for a in range(3)]
+                # K against time (mean over the bin's live episodes)
+                cnt = np.maximum(ww.sum(1), 1e-9)
+                k_time[name] = [
+                    [float(x) for x in (kk[..., a] * ww).sum(1) / cnt] for a in range(3)
+                ]
+        per_member.append(
+            {
+                "learned": rates(own),
+                "learned_by_mass": by_bin(own),
+                "gain": {
+                    name: {
+                        metric: {
+                            "all": _gain(own[metric], base[metric]),
+                            **{
+                                bn: _gain(own[metric], base[metric], coarse[:, b] > 0)
+                                for b, bn in enumerate(BIN_NAMES)
+                                if (coarse[:, b] > 0).any()
+                            },
+                        }
+                        for metric in ("reward", "held")
+                    }
+                    for name, base in baselines.items()
+                },
+                "stiffness_by_mass_n_per_m": k_bins,
+                "stiffness_vs_step_n_per_m": k_time,
+            }
+        )
+    return {
+        "episodes": len(mass),
+        "mass_kg": mass.tolist(),
+        "mass_bins": {name: list(b) for name, b in zip(BIN_NAMES, MASS_BINS, strict=True)},
+        "grid": {
+            "levels": levels,
+            "actions": actions.tolist(),
+            "stiffness_n_per_m": k_grid.tolist(),
+            "reward": grid["reward"].mean(1).tolist(),
+            "held": grid["held"].mean(1).tolist(),
+        },
+        "best_constant": {
+            "index": best,
+            "stiffness_n_per_m": k_grid[best].tolist(),
+            **rates(best_out),
+            "by_mass": by_bin(best_out),
+        },  # fmt: skip
+        "oracle": {
+            **rates(oracle_out),
+            "by_mass": by_bin(oracle_out),
+            "bins": [
+                {**b, "stiffness_n_per_m": k_grid[b["constant"]].tolist()} for b in oracle_bins
+            ],
+        },
+        "fixed": {**rates(fixed_out), "by_mass": by_bin(fixed_out)},
+        "random": {**rates(random_out), "by_mass": by_bin(random_out)},
+        "members": per_member,
+    }
+
+
+# ---- the table over seeds ---------------------------------------------------------------------
+# two-sided 95% Student t quantiles by degrees of freedom (seeds - 1)
+_T95 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262}
+
+
+def over_seeds(values) -> dict:
+    """Mean over seeds with its 95% CI (Student t over the seeds' values)."""
+    x = np.asarray(values, np.float64)
+    n = x.size
+    mean = float(x.mean())
+    if n < 2:
+        return {"mean": mean, "ci95": [float("nan")] * 2, "seeds": n}
+    half = _T95.get(n - 1, 1.96) * float(x.std(ddof=1)) / math.sqrt(n)
+    return {"mean": mean, "ci95": [mean - half, mean + half], "seeds": n}
+
+
+def by_variant(comparison: dict) -> dict[str, list[int]]:
+    """Member positions grouped by their swept values apart from the seed."""
+    out: dict[str, list[int]] = {}
+    for i, v in enumerate(comparison["member_values"]):
+        name = ", ".join(f"{k}={v[k]}" for k in v if k != "seed") or "all"
+        out.setdefault(name, []).append(i)
+    return out
+
+
+def seed_summary(comparison: dict) -> dict:
+    """Per variant: the learned return and held rate, and the gain over each baseline (all
+    masses and per mass bin), as means over seeds with 95% CIs over seeds."""
+    out = {}
+    for name, idx in by_variant(comparison).items():
+        ms = [comparison["members"][i] for i in idx]
+        row = {
+            "reward": over_seeds([m["learned"]["reward"] for m in ms]),
+            "held": over_seeds([m["learned"]["held"] for m in ms]),
+            "gain": {},
+            "stiffness_by_mass_n_per_m": {
+                b: np.mean([m["stiffness_by_mass_n_per_m"][b] for m in ms], 0).tolist()
+                for b in ms[0]["stiffness_by_mass_n_per_m"]
+            },
+        }
+        for base in ms[0]["gain"]:
+            row["gain"][base] = {
+                part: over_seeds([m["gain"][base]["reward"][part]["mean"] for m in ms])
+                for part in ms[0]["gain"][base]["reward"]
+            }
+        out[name] = row
+    return out
+
+
+def table(comparison: dict) -> str:
+    """Markdown: per variant, the return gain of the learned policy over each baseline (mean
+    over seeds [95% CI]), overall and per mass bin, and the baselines' own returns."""
+
+    def ci(g):
+        return f"{g['mean']:+.1f} [{g['ci95'][0]:+.1f}, {g['ci95'][1]:+.1f}]"
+
+    summary = seed_summary(comparison)
+    parts = ["all", *BIN_NAMES]
+    lines = [
+        f"episodes per policy: {comparison['episodes']}; best constant K = "
+        f"{np.round(comparison['best_constant']['stiffness_n_per_m'])} N/m",
+        "| policy | return (all) | " + " | ".join(f"return {p}" for p in BIN_NAMES) + " | held |",
+        "|---|---|" + "---|" * len(BIN_NAMES) + "---|",
+    ]
+    for base in ("best_constant", "oracle", "fixed", "random"):
+        b = comparison[base]
+        cells = [f"{b['by_mass'][p]['reward']:.1f}" if b["by_mass"][p]["reward"] is not None
+                 else "-" for p in BIN_NAMES]  # fmt: skip
+        lines.append(
+            f"| {base} | {b['reward']:.1f} | " + " | ".join(cells) + f" | {b['held']:.3f} |"
+        )
+    lines += [
+        "",
+        "| variant | learned return | held | gain vs | " + " | ".join(parts) + " |",
+        "|---|---|---|---|" + "---|" * len(parts),
+    ]
+    for name, row in summary.items():
+        for base, g in row["gain"].items():
+            cells = [ci(g[p]) if p in g else "-" for p in parts]
+            lines.append(
+                f"| {name} | {row['reward']['mean']:.1f} | {row['held']['mean']:.3f} | {base} | "
+                + " | ".join(cells)
+                + " |"
+            )
+    return "\n".join(lines)
