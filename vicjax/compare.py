@@ -6,7 +6,7 @@ starts and goals for every policy, drawn from one key) it evaluates:
 - each member's learned greedy policy (vic, or pd: whatever the member trained);
 - every constant stiffness of a grid under the `vic` law (the model-based impedance law with a
   constant action): K_x = K_y on `levels` values and K_z on `levels` values over the member's
-  k_range, `levels`^2 constants in all (gravity acts along z alone, so the horizontal axes
+  k_range (its non-negative half under the thesis code's law), `levels`^2 constants in all (gravity acts along z alone, so the horizontal axes
   share a stiffness);
 - the thesis's `fixed` controller (K = k_fixed on every axis) and uniform random actions.
 
@@ -63,9 +63,10 @@ def check_shared_env(hyper: Hyper, members: int) -> None:
                 )
 
 
-def grid_actions(levels: int) -> np.ndarray:
-    """(levels^2, 3) constant actions: K_x = K_y on `levels` values, K_z on `levels`."""
-    v = np.linspace(-1.0, 1.0, levels)
+def grid_actions(levels: int, low: float = -1.0) -> np.ndarray:
+    """(levels^2, 3) constant actions: K_x = K_y on `levels` values, K_z on `levels`, over
+    [low, 1] (the thesis code's K = k a is negative for a < 0: its grid starts at 0)."""
+    v = np.linspace(low, 1.0, levels)
     return np.array([[a, a, z] for a in v for z in v], np.float32)
 
 
@@ -126,7 +127,7 @@ def compare(progs: Programs, actor, hyper: Hyper, key, n: int, levels: int) -> d
     # the rest run under member 0's environment with a per-slot controller
     ref = jax.tree.map(lambda x: jnp.broadcast_to(x[0], x.shape), hyper)
     vic, fixed = dyn.CONTROLLERS.index("vic"), dyn.CONTROLLERS.index("fixed")
-    actions = grid_actions(levels)
+    actions = grid_actions(levels, 0.0 if progs.spec.env.law == "thesis_code" else -1.0)
     jobs = [(vic, Policy.CONSTANT, a) for a in actions]
     jobs += [(fixed, Policy.CONSTANT, np.zeros(act_dim)), (vic, Policy.RANDOM, np.zeros(act_dim))]
     results = []
