@@ -140,7 +140,10 @@ def _other_value(key, v):
 
 # Settings another value needs to validate (the thesis code's law reads K per cm, symmetric);
 # they are traced, so a static field still changes the spec alone through its own value.
-_NEEDS = {"env.law": {"env.k_range": [-12.0, 12.0], "env.k_fixed": 4.8}}
+_NEEDS = {
+    "env.law": {"env.k_range": [-12.0, 12.0], "env.k_fixed": 4.8},
+    "env.task": {"env.end_on_success": False},  # the precision lift runs to the limit
+}
 
 
 @pytest.mark.parametrize("key", vcfg.keys("static") + vcfg.keys("traced") + vcfg.keys("host"))

@@ -6,8 +6,8 @@ starts and goals for every policy, drawn from one key) it evaluates:
 - each member's learned greedy policy (vic, or pd: whatever the member trained);
 - every constant stiffness of a grid under the `vic` law (the model-based impedance law with a
   constant action): K_x = K_y on `levels` values and K_z on `levels` values over the member's
-  k_range (its non-negative half under the thesis code's law), `levels`^2 constants in all (gravity acts along z alone, so the horizontal axes
-  share a stiffness);
+  k_range (its non-negative half under the thesis code's law), `levels`^2 constants in all
+  (gravity acts along z alone, so the horizontal axes share a stiffness);
 - the thesis's `fixed` controller (K = k_fixed on every axis) and uniform random actions.
 
 From these it derives, on the task's own metric (the episode return, which the learner

@@ -172,3 +172,39 @@ def sweep_curves(out: Path, members, rows: list[list[dict]], swept: list[str]) -
         plt.close(fig)
         written.append(out / name)
     return written
+
+
+def comparison_stiffness(comparison: dict, path: Path, period: float) -> Path:
+    """stiffness_by_mass.png of a sweep's comparison (vicjax.compare): per variant, the learned
+    stiffness against time, mean over seeds, for each mass bin (k_x and k_z; k_y follows
+    k_x), with the best constant's K_z dotted."""
+    plt = _plt()
+    variants: dict[str, list[int]] = {}
+    for i, v in enumerate(comparison["member_values"]):
+        name = ", ".join(f"{k}={v[k]}" for k in v if k != "seed") or "all"
+        variants.setdefault(name, []).append(i)
+    fig, axes = plt.subplots(
+        1, len(variants), figsize=(4.6 * len(variants), 3.8), squeeze=False, sharey=True
+    )
+    best_z = comparison["best_constant"]["stiffness_n_per_m"][2]
+    for ax, (name, idx) in zip(axes[0], variants.items(), strict=True):
+        members = [comparison["members"][i] for i in idx]
+        colors = ("tab:blue", "tab:green", "tab:red")
+        for b, color in zip(("1_2kg", "2_3kg", "3_4kg"), colors, strict=True):
+            if b not in members[0]["stiffness_vs_step_n_per_m"]:
+                continue
+            k = np.mean([m["stiffness_vs_step_n_per_m"][b] for m in members], axis=0)
+            t = np.arange(1, k.shape[1] + 1) * period
+            ax.plot(t, k[2], color=color, label=f"k_z {b}")
+            ax.plot(t, k[0], color=color, ls="--", lw=1, label=f"k_x {b}")
+        ax.axhline(best_z, color="k", ls=":", lw=1, label="best constant k_z")
+        ax.set_title(name, fontsize=9)
+        ax.set_xlabel("time (s)")
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("N/m")
+    axes[0][0].legend(fontsize=7)
+    fig.suptitle(f"Learned stiffness by cube mass (mean over {len(idx)} seeds)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

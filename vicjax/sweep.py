@@ -394,6 +394,11 @@ def main(argv=None) -> int:
             comparison["member_values"] = [{"seed": m.seed, **m.values} for m in g.members]
             name = f"comparison_{g.members[0].index:03d}.json"
             (out / name).write_text(json.dumps(comparison, indent=1) + "\n")
+            plots.comparison_stiffness(
+                comparison,
+                out / f"stiffness_by_mass_{g.members[0].index:03d}.png",
+                g.progs.spec.env.period,
+            )
             print(compare.table(comparison), flush=True)
         # what is done so far survives an interrupted sweep
         done = [m for m in members if m.index in all_rows]
