@@ -47,6 +47,8 @@ def test_pick_chains_stages_and_reports_by_mass(tmp_path, capsys, smoke_run):
         assert 0.0 <= res[f"{k}_success_rate"] <= 1.0
     assert res["full_success_rate"] <= min(res["grasp_success_rate"], res["lift_success_rate"])
     assert res["grasp_success_rate"] <= res["approach_success_rate"]
+    assert sum(res["causes"].values()) == pytest.approx(1.0)
+    assert res["causes"]["success"] == pytest.approx(res["full_success_rate"])
     # whole approach episodes ran: the arm ended somewhere finite, near the workspace
     assert np.isfinite(res["mean_lateral_offset_m"]) and res["mean_lateral_offset_m"] < 1.0
 
@@ -60,8 +62,21 @@ def test_pick_stage_logic():
         "lift": np.array([True, True, True, False]),
         "full": np.array([True, False, False, False]),
         "lateral_m": np.array([0.0, 0.03, 0.0, 0.01]),
+        "lift_held": np.array([True, True, False, False]),
+        "dropped": np.array([False, False, False, True]),
+        "diverged": np.array([False, False, False, False]),
+        "slip_m": np.array([0.001, 0.0, 0.0, 0.02]),
     }
     res = pick.summarise(out)
+    # one cause per episode, the first that applies: success, a lateral miss outside the
+    # clearance, a missed approach (which outranks its lift's success), a drop
+    assert res["causes"] == {
+        "success": 0.25, "missed_approach": 0.25, "outside_clearance": 0.25, "dropped": 0.25,
+        "diverged": 0.0, "timeout": 0.0,
+    }  # fmt: skip
+    assert sum(res["causes_by_mass"]["3_4kg"].values()) == pytest.approx(1.0)
+    assert res["slip_rate_given_grasp"] == 0.0  # the 2 cm offset growth dropped: not a slip
+    assert res["lift_held_rate_given_grasp"] == 0.5 and res["full_held_rate"] == 0.25
     assert res["full_success_rate"] == 0.25
     assert res["success_by_mass"]["3_4kg"] == {
         "episodes": 2,

@@ -15,6 +15,12 @@ the grasp point) with the TCP laterally inside the fingers' clearance around the
 finger's travel minus the cube's half size): then the cube is grasped at rest where the
 approach found it, the fingers squeezing, and the lift episode starts from there.
 
+Each episode ends in one cause (`CAUSES`, in this order of precedence): the approach missed
+(no success within its radius), the grasp point lay outside the fingers' clearance, the
+cube dropped or the simulation diverged during the lift, the lift timed out without reaching
+its goal, or success. Slip, the growth of the cube's offset from the TCP over the lift
+beyond SLIP_M without a drop, is reported beside them, with the lift's "held" success.
+
 `--video` renders the first few whole picks (approach, then the lift where the grasp
 succeeded) from the states the pick produced, next to `pick.json` as `.mp4` and `.gif`.
 """
@@ -29,12 +35,16 @@ from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from vicjax import checkpoint as ckpt
 from vicjax import config as vcfg
 from vicjax import render, runner
 from vicjax.td3 import td3_act
 from vicjax.trainer import BIN_NAMES, Hyper, Trainer, first_episodes, make_trainer, mass_bins
+
+CAUSES = ("success", "missed_approach", "outside_clearance", "dropped", "diverged", "timeout")
+SLIP_M = 0.005  # m the cube may move in the fingers over a lift before it counts as slipping
 
 
 class LoadedPolicy(NamedTuple):
@@ -79,6 +89,15 @@ def make_pick(approach: Trainer, lift: Trainer):
         grasped = ok_a & (lateral <= clearance)
         s_l = env_l.grasp_at(s_l, cube)
         ok_l, _, ep_l = _greedy(env_l, s_l, actor_l, hyper_l.env)
+        # the cube's offset from the TCP at the lift's start and at its last step
+        cube_q = r.cube_qpos[:3]
+        start_off = jnp.linalg.norm(s_l.data.qpos[:, cube_q] - env_l.obs_position(s_l.obs), axis=-1)
+        last = jnp.maximum(ep_l.live.sum(0) - 1, 0)
+        pick_last = jax.vmap(lambda x, i: x[i], in_axes=(1, 0))
+        end_off = jnp.linalg.norm(
+            pick_last(ep_l.record.qpos[..., cube_q], last) - pick_last(ep_l.record.pos, last),
+            axis=-1,
+        )
         frames = {  # both stages one after the other, for the video: (T_a + T_l, B, ...)
             "qpos": jnp.concatenate([ep_a.record.qpos, ep_l.record.qpos]),
             "stiffness": jnp.concatenate([ep_a.record.stiffness, ep_l.record.stiffness]),
@@ -93,9 +112,30 @@ def make_pick(approach: Trainer, lift: Trainer):
             "lift": ok_l,
             "full": grasped & ok_l,
             "lateral_m": lateral,
+            "lift_held": ep_l.end.held,
+            "dropped": ep_l.end.dropped,
+            "diverged": ep_l.end.diverged,
+            "slip_m": end_off - start_off,
         }
 
     return pick
+
+
+def causes(o: dict) -> dict:
+    """Each episode's one cause (CAUSES, first that applies), as boolean arrays."""
+    left = np.ones_like(np.asarray(o["approach"], bool))
+    out = {}
+    for name, hit in (
+        ("missed_approach", ~np.asarray(o["approach"], bool)),
+        ("outside_clearance", ~np.asarray(o["grasp"], bool)),
+        ("success", np.asarray(o["lift"], bool)),
+        ("dropped", np.asarray(o["dropped"], bool)),
+        ("diverged", np.asarray(o["diverged"], bool)),
+        ("timeout", np.ones_like(left)),
+    ):
+        out[name] = left & hit
+        left = left & ~hit
+    return {name: out[name] for name in CAUSES}
 
 
 def summarise(out: dict) -> dict:
@@ -119,6 +159,20 @@ def summarise(out: dict) -> dict:
         }
     res["success_by_mass"] = by
     res["mean_lateral_offset_m"] = float(o["lateral_m"].mean())
+    grasped = o["grasp"].astype(bool)
+    cause = causes(o)
+    res["causes"] = {k: float(v.mean()) for k, v in cause.items()}
+    res["causes_by_mass"] = {
+        name: {k: float(v[bins[..., b]].mean()) if bins[..., b].any() else float("nan")
+               for k, v in cause.items()}
+        for b, name in enumerate(BIN_NAMES)
+    }  # fmt: skip
+    slipped = grasped & (o["slip_m"] > SLIP_M) & ~o["dropped"].astype(bool)
+    res["slip_rate_given_grasp"] = float(slipped[grasped].mean()) if grasped.any() else float("nan")
+    res["lift_held_rate_given_grasp"] = (
+        float(o["lift_held"][grasped].mean()) if grasped.any() else float("nan")
+    )
+    res["full_held_rate"] = float((grasped & o["lift_held"].astype(bool)).mean())
     return res
 
 
