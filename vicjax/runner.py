@@ -322,16 +322,21 @@ def _paired_gain(a: np.ndarray, b: np.ndarray) -> dict:
 
 
 def baselines(progs: Programs, actor, hyper: Hyper, key, n: int, grid: int) -> dict:
-    """The learned policy against the baselines on the same episodes: uniform random actions
-    and the best constant action (a constant stiffness per axis) on a grid of `grid` values
-    per axis over [-1, 1], best by the thesis's success rate (ties: held rate, then reward;
-    the precision lift: by return alone). A sweep of the precision lift uses
-    `vicjax.compare` instead (one set of episodes for all members, the per-mass oracle).
-    "Learning gain" = learned - best constant per episode, mean with a 95% CI, for success,
-    held and reward. For a sweep every value is a list over members."""
+    """The learned policy against the baselines on the same episodes: uniform random actions,
+    the exploring policy (the actor with the training's noise) and the best constant action
+    (a constant stiffness per axis) on a grid of `grid` values per axis over [-1, 1], best by
+    the thesis's success rate (ties: held rate, then reward; the precision lift: by return
+    alone). A sweep of the precision lift uses `vicjax.compare` instead (one set of episodes
+    for all members, the per-mass oracle). "Learning gain" = learned - best constant per
+    episode, mean with a 95% CI, for success, held and reward. For a sweep every value is a
+    list over members."""
     members = key.shape[0] if progs.members else None
     learned = _outcomes(episodes(progs, actor, hyper, key, n)[1])
     rnd = _outcomes(episodes(progs, actor, hyper, key, n, policy(progs, 2, None, members))[1])
+    # the behaviour policy the training collected with: a greedy policy that does worse than
+    # it has a reason to find (issue 14's approach: greedy 0.33 against exploring 0.98)
+    explore = episodes(progs, actor, hyper, key, n, policy(progs, Policy.EXPLORE, None, members))
+    exploring = _outcomes(explore[1])
     values = np.linspace(-1.0, 1.0, grid)
     # the task's own metric first: the precision lift is judged by its return (which pays for
     # holding and for stiffness), the thesis's tasks by success, then held, then return
@@ -366,6 +371,8 @@ def baselines(progs: Programs, actor, hyper: Hyper, key, n: int, grid: int) -> d
             "grid_per_axis": grid,
         },
         "learning_gain": {k: _paired_gain(learned[k], best[k]) for k in learned},
+        "exploring": rates(exploring),
+        "greedy_minus_exploring": {k: _paired_gain(learned[k], exploring[k]) for k in learned},
     }
 
 

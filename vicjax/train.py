@@ -178,7 +178,9 @@ def run(cfg: vcfg.Config, out: Path, resume: bool, quiet: bool = False) -> dict:
             f"baselines on the same episodes: random {b['random']['success']:.3f}, best "
             f"constant {b['best_constant']['success']:.3f} (K = "
             f"{', '.join(f'{k:.0f}' for k in b['best_constant']['stiffness_n_per_m'])} N/m); "
-            f"learning gain {b['learning_gain']['success']['mean']:+.3f}"
+            f"learning gain {b['learning_gain']['success']['mean']:+.3f}; the exploring policy "
+            f"{b['exploring']['success']:.3f} (greedy minus exploring "
+            f"{b['greedy_minus_exploring']['success']['mean']:+.3f})"
         )
     log(
         f"eval: success {result['success_rate']:.3f} (held {result['held_rate']:.3f}) over "

@@ -167,7 +167,8 @@ class Episode(NamedTuple):
 class Policy(NamedTuple):
     """What acts in an evaluation, traced so that one program evaluates them all on the same
     episodes: kind LEARNED the actor's greedy action, CONSTANT `action` at every step (a
-    constant stiffness: the baselines), RANDOM uniform actions in [-1, 1]."""
+    constant stiffness: the baselines), RANDOM uniform actions in [-1, 1], EXPLORE the actor's
+    action with the training's Gaussian exploration noise (td3.explore_noise), clipped."""
 
     kind: jax.Array  # int32
     action: jax.Array  # (act_dim,) for CONSTANT
@@ -175,6 +176,7 @@ class Policy(NamedTuple):
     LEARNED = 0
     CONSTANT = 1
     RANDOM = 2
+    EXPLORE = 3
 
     @staticmethod
     def of(kind: int, action=None, act_dim: int = 3) -> Policy:
@@ -354,13 +356,12 @@ class Trainer:
 
         def act(obs, k):
             greedy = td3_act(actor, obs)
-            random = jax.random.uniform(k, greedy.shape, greedy.dtype, -1.0, 1.0)
+            k_random, k_noise = jax.random.split(k)
+            random = jax.random.uniform(k_random, greedy.shape, greedy.dtype, -1.0, 1.0)
+            explore = td3_explore(actor, obs, k_noise, hyper.td3.explore_noise)  # as in training
             const = jnp.broadcast_to(policy.action.astype(greedy.dtype), greedy.shape)
-            return jnp.where(
-                policy.kind == Policy.LEARNED,
-                greedy,
-                jnp.where(policy.kind == Policy.CONSTANT, const, random),
-            )
+            by_kind = jnp.stack([greedy, const, random, explore])
+            return by_kind[policy.kind]
 
         def record(s, action, nxt):
             return env.frames(nxt, action, p)
