@@ -49,6 +49,9 @@ bench-train)
     unset XLA_PYTHON_CLIENT_MEM_FRACTION
     timeout 100 python3 -m vicjax.pick --approach /tmp/approach --lift /tmp/lift \
         --episodes 4096 --out "$out/pick.json" 2>&1 | quiet | tail -3
+    # issue 14: why the greedy approach does worse than the exploring one
+    timeout 90 python3 benchmarks/greedy_diagnostics.py /tmp/approach --episodes 4096 \
+        --out "$out/approach/greedy_diagnostics.json" 2>&1 | quiet | tail -8
     timeout 60 python3 -m vicjax.evaluate /tmp/lift --episodes 4096 --out "$out/lift_eval" \
         2>&1 | quiet | tail -2
     ;;
