@@ -5,9 +5,13 @@
 <mujoco model="ur5_lift">
   <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>
   <!-- 2 ms steps; implicitfast treats the servos' velocity gains implicitly. An elliptic cone
-       with impratio 10 keeps a 4 kg cube from sliding in a 60 N grip (SPEC section 1). -->
+       with impratio 10 keeps a 4 kg cube from sliding in a 60 N grip (SPEC section 1).
+       ls_iterations: C MuJoCo counts each cost evaluation of a Newton line search against it,
+       and a search that runs out leaves that step's contact solve unconverged; MJX counts
+       bracketing rounds of three evaluations. A 3.5-5 kg lift-off needs up to 28, so at 10 C
+       MuJoCo threw the cube out of the grip where MJX held it (issue 14). -->
   <option timestep="0.002" integrator="implicitfast" cone="elliptic" impratio="10"
-          iterations="10" ls_iterations="10">
+          iterations="10" ls_iterations="30">
     <flag warmstart="disable"/>
   </option>
   <default>

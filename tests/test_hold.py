@@ -38,7 +38,7 @@ def test_4kg_cube_held_for_two_seconds(interface, control_dt):
         assert not np.any(s.metrics.dropped), f"slipped > 5 mm at step {i + 1}"
         assert not np.any(s.metrics.diverged | s.metrics.success)
         assert np.all(np.isfinite(s.obs)) and np.all(np.isfinite(s.data.qpos))
-        if i + 1 < steps or not np.any(s.truncated):
+        if i + 1 < steps or not np.any(s.metrics.done):  # the last step resets
             tcp = jax.vmap(lambda q: E.kinematics.tcp_pose(q)[0])(s.data.qpos[:, r.arm_qpos])
             cube = s.data.qpos[:, r.cube_qpos[:3]]
             worst = np.maximum(worst, np.linalg.norm(np.asarray(cube - tcp), axis=1))

@@ -197,6 +197,12 @@ def with_cube_mass(robot: Robot, model: mjx.Model, mass) -> mjx.Model:
 
     The cube keeps its shape, so its inertia scales with m and body_invweight0 (used by the
     contact solver's impedance) with 1/m; the three stay consistent with each other.
+
+    MJX only: C MuJoCo builds the mass matrix of a free body with diagonal inertia (the cube is
+    `body_simple`) from dof_M0, fixed at compile time, so the same three writes on a host
+    MjModel give a cube that weighs m g but keeps the scene's 1 kg inertia, and a 4 kg lift
+    explodes. On a host model, call mujoco.mj_setConst after the writes, or compile the mass
+    into the spec (tests/test_grasp_c_mujoco.py does).
     """
     b = robot.cube_body
     scale = mass / robot.ref_cube_mass
