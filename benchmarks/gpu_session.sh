@@ -70,6 +70,14 @@ code-study | precision)
         --out "results/$name" --resume 2>&1 | quiet | tee -a "$out/$name.log" | tail -40
     tar -czf "$out/$name.tar.gz" "results/$name"
     ;;
+precision-torque)
+    # the precision study's torque program alone (vic and pd x 5 seeds), for a short call
+    timeout "${2:-330}" python3 -m vicjax.sweep --config experiments/precision_lift_study.toml \
+        --set 'sweep.variants=[{name="torque-vic","env.controller"="vic"},{name="torque-pd","env.controller"="pd"}]' \
+        --set train.baseline_grid=7 --out results/precision_lift/torque 2>&1 | quiet \
+        | tee "$out/precision_torque.log" | tail -40
+    tar -czf "$out/precision_torque.tar.gz" results/precision_lift/torque
+    ;;
 perf)
     timeout 150 python3 benchmarks/sweep_scaling.py --out "$out/sweep_scaling.json" 2>&1 \
         | quiet | tee "$out/sweep_scaling.log"

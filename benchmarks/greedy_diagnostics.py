@@ -72,24 +72,14 @@ def action_profile(ts, states: int, key) -> dict:
     return out
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("run_dir")
-    ap.add_argument("--episodes", type=int, default=None, help="default: train.eval_episodes")
-    ap.add_argument("--states", type=int, default=1024)
-    ap.add_argument("--out", default=None)
-    args = ap.parse_args(argv)
-    run = runner.restore(args.run_dir, whole=True)
-    cfg, ts = run.config, run.state
-    progs = runner.programs(cfg.spec(), cfg.train.devices)
-    hyper = cfg.hyper()
-    _, k_eval = runner.run_keys(cfg.train.seed)
-    n = args.episodes or cfg.train.eval_episodes
+def policy_outcomes(progs, actor, hyper, key, n: int) -> dict:
+    """The greedy and the exploring policy on the same episodes, and their paired
+    difference in success (mean, 95% CI half-width)."""
     ends = {
-        name: runner.episodes(progs, ts.td3.actor, hyper, k_eval, n, runner.policy(progs, kind))[1]
+        name: runner.episodes(progs, actor, hyper, key, n, runner.policy(progs, kind))[1]
         for name, kind in (("greedy", Policy.LEARNED), ("exploring", Policy.EXPLORE))
     }
-    res: dict = {"run": str(args.run_dir), "iteration": int(run.meta["iteration"]), "policies": {}}
+    res: dict = {"policies": {}}
     for name, end in ends.items():
         res["policies"][name] = {
             "success": float(np.mean(end.success)),
@@ -100,6 +90,23 @@ def main(argv=None) -> int:
     d = np.asarray(ends["greedy"].success, float) - np.asarray(ends["exploring"].success, float)
     half = 1.96 * d.std(ddof=1) / np.sqrt(d.size) if d.size > 1 else float("nan")
     res["greedy_minus_exploring_success"] = {"mean": float(d.mean()), "ci95_half": float(half)}
+    return res
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("run_dir")
+    ap.add_argument("--episodes", type=int, default=None, help="default: train.eval_episodes")
+    ap.add_argument("--states", type=int, default=1024)
+    ap.add_argument("--out", default=None)
+    args = ap.parse_args(argv)
+    run = runner.restore(args.run_dir, whole=True)
+    cfg, ts = run.config, run.state
+    progs = runner.programs(cfg.spec(), cfg.train.devices)
+    _, k_eval = runner.run_keys(cfg.train.seed)
+    n = args.episodes or cfg.train.eval_episodes
+    res = {"run": str(args.run_dir), "iteration": int(run.meta["iteration"])}
+    res.update(policy_outcomes(progs, ts.td3.actor, cfg.hyper(), k_eval, n))
     res["actions"] = action_profile(ts, args.states, jax.random.PRNGKey(1))
 
     for name, p in res["policies"].items():

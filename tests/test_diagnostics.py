@@ -1,15 +1,21 @@
-"""benchmarks/greedy_diagnostics.py on the smoke run: the measurements issue 14 asks for to
-find why a greedy policy does worse than the exploring one."""
+"""benchmarks/greedy_diagnostics.py's measurements (issue 14: why a greedy policy does worse
+than the exploring one), on the fake environment's trainer: no MuJoCo program is compiled."""
 
 import importlib.util
-import json
 from pathlib import Path
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
+from fakes import MassFakeEnv
+
+from vicjax import env as E
+from vicjax import runner
+from vicjax.td3 import TD3Config, TD3Hparams
+from vicjax.trainer import Hyper, TrainSpec, make_trainer
 
 ROOT = Path(__file__).resolve().parents[1]
-pytestmark = pytest.mark.xdist_group("smoke")  # the smoke run's evaluation program
 
 
 def _module():
@@ -21,19 +27,55 @@ def _module():
     return mod
 
 
-def test_greedy_diagnostics_on_a_run(smoke_run, tmp_path):
-    """Greedy and exploring policies on the same episodes, action saturation per axis and Q
-    along each axis. Catches the exploring evaluation being the greedy one (no noise: equal
-    returns), histograms that do not sum to one, and Q profiles of the wrong shape or NaN."""
-    run, _ = smoke_run
-    out = tmp_path / "diag.json"
-    assert _module().main([str(run), "--episodes", "8", "--states", "64", "--out", str(out)]) == 0
-    res = json.loads(out.read_text())
+@pytest.fixture(scope="module")
+def trained():
+    cfg = E.EnvConfig(num_envs=8, episode_steps=4)
+    spec = TrainSpec(
+        env=cfg,
+        td3=TD3Config(obs_dim=6, act_dim=3, actor_hidden=(8,), critic_hidden=(8,), policy_delay=2),
+        batch_size=8,
+        updates_per_iteration=1,
+        buffer_size=256,
+        warmup_steps=8,
+        chunk=8,
+    )
+    progs = runner.Programs(make_trainer(spec, env=MassFakeEnv(cfg)))
+    hyper = Hyper(td3=TD3Hparams(explore_noise=0.5), env=E.EnvParams())
+    ts = progs.init(jax.random.PRNGKey(0), hyper)
+    ts, _ = progs.chunk(ts, hyper)
+    return progs, hyper, jax.device_get(ts)
+
+
+def test_greedy_and_exploring_on_the_same_episodes(trained):
+    """Catches the exploring evaluation being the greedy one (no noise: equal returns) and
+    the paired difference computed on other episodes (it must equal the rates' difference)."""
+    progs, hyper, ts = trained
+    res = _module().policy_outcomes(progs, ts.td3.actor, hyper, jax.random.PRNGKey(3), 16)
     g, e = res["policies"]["greedy"], res["policies"]["exploring"]
-    assert g["reward"] != e["reward"]  # the exploring policy acts with noise
-    assert res["actions"]["states"] == 64
-    for ax in res["actions"]["axes"]:
+    assert g["reward"] != e["reward"]
+    d = res["greedy_minus_exploring_success"]["mean"]
+    assert d == pytest.approx(g["success"] - e["success"])
+
+
+def test_action_profile_reads_the_actor_and_the_critic(trained):
+    """The greedy actions are the actor's on the replay's states (histograms sum to one) and
+    the Q profile along each axis is the critic's: planting a critic whose Q peaks at
+    a_z = +1 must show the critic preferring +1 on z. Catches the profile taken along the
+    wrong axis or from the wrong network."""
+    progs, hyper, ts = trained
+    diag = _module()
+    res = diag.action_profile(ts, 32, jax.random.PRNGKey(1))
+    assert res["states"] == 32
+    for ax in res["axes"]:
         assert sum(ax["greedy_hist"]) == pytest.approx(1.0)
-        assert 0.0 <= ax["at_low_bound"] + ax["at_high_bound"] <= 1.0
-        assert len(ax["q_profile_mean"]) == 21 and np.all(np.isfinite(ax["q_profile_mean"]))
-        assert -1.0 <= ax["critic_best_mean"] <= 1.0
+        assert len(ax["q_profile_mean"]) == diag.LEVELS
+        assert np.all(np.isfinite(ax["q_profile_mean"]))
+    # a critic that reads only a_z, linearly: Q = 5 a_z (the input's last entry)
+    # (ReLU hidden unit 0 = relu(a_z + 1) >= 0 on [-1, 1], output 5 x unit 0)
+    layers = [d._replace(w=jnp.zeros_like(d.w), b=jnp.zeros_like(d.b)) for d in ts.td3.critic1]
+    layers[0] = layers[0]._replace(w=layers[0].w.at[-1, 0].set(1.0), b=layers[0].b.at[0].set(1.0))
+    layers[-1] = layers[-1]._replace(w=layers[-1].w.at[0, 0].set(5.0))
+    planted = ts._replace(td3=ts.td3._replace(critic1=type(ts.td3.critic1)(layers)))
+    z = diag.action_profile(planted, 32, jax.random.PRNGKey(1))["axes"][2]
+    assert z["critic_best_mean"] == pytest.approx(1.0)
+    assert np.all(np.diff(z["q_profile_mean"]) >= 0)
