@@ -71,10 +71,11 @@ code-study | precision)
     tar -czf "$out/$name.tar.gz" "results/$name"
     ;;
 precision-torque)
-    # the precision study's torque program alone (vic and pd x 5 seeds), for a short call
+    # the precision study's torque vic members alone (5 seeds, 200 iterations), for a short call
     timeout "${2:-330}" python3 -m vicjax.sweep --config experiments/precision_lift_study.toml \
-        --set 'sweep.variants=[{name="torque-vic","env.controller"="vic"},{name="torque-pd","env.controller"="pd"}]' \
-        --set train.baseline_grid=7 --out results/precision_lift/torque 2>&1 | quiet \
+        --set 'sweep.variants=[{name="torque-vic","env.controller"="vic"}]' \
+        --set train.iterations=200 --set train.baseline_grid=7 \
+        --out results/precision_lift/torque 2>&1 | quiet \
         | tee "$out/precision_torque.log" | tail -40
     tar -czf "$out/precision_torque.tar.gz" results/precision_lift/torque
     ;;
