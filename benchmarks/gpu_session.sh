@@ -86,6 +86,9 @@ perf)
         --out "$out/train_throughput.json" 2>&1 | quiet | tee "$out/train_throughput.log"
     timeout 240 python3 benchmarks/time_to_success.py --out "$out/time_to_success.json" 2>&1 \
         | quiet | tee "$out/time_to_success.log"
+    # issue 15: where the admittance env's time goes, against raw mjx.step on the same motion
+    timeout 200 python3 benchmarks/admittance_profile.py --envs 4096 \
+        --law thesis_text thesis_code --out "$out/admittance_profile.json" 2>&1 | quiet
     ;;
 cache)
     # the same programs twice in two processes, with one persistent compilation cache: the

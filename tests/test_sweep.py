@@ -67,15 +67,18 @@ def test_member_equals_single_run_and_seeds_differ():
     members = sweep.expand(vcfg.load(SMOKE))
     assert len(members) == 4
     (g,) = [sweep.prepare(m) for m in sweep.group(members)]
-    ts = g.progs.init(g.keys, g.hyper)
-    ts, _ = g.progs.chunk(ts, g.hyper)
+    progs = sweep.compile_group(g)  # as the sweep compiles it: its program is shared below
+    ts = progs.init(g.keys, g.hyper)
+    ts, _ = progs.chunk(ts, g.hyper)
     # member 3 (seed 1, pd through the traced index), alone
     i = 3
     m = members[i]
     assert (m.seed, m.values["env.controller"]) == (1, "pd")
-    single = runner.programs(m.config.spec())
     s_hyper = m.config.hyper()
-    s = single.init(runner.run_keys(m.seed)[0], s_hyper)
+    k_init = runner.run_keys(m.seed)[0]
+    # the smoke run's own programs (same spec, compiled ahead of time once per process)
+    single = runner.programs(m.config.spec()).compile(k_init, s_hyper)
+    s = single.init(k_init, s_hyper)
     s, _ = single.chunk(s, s_hyper)  # one chunk: warm-up, then 16 updates of each member
     # XLA batches the vmapped matmuls into other kernels than the single run's, so float32
     # sums reassociate (~1e-7 relative). Adam divides each step by sqrt(v): where a gradient

@@ -414,6 +414,15 @@ def _servo_track(env: UR5Env, m, state: EnvState, q_c, params: EnvParams) -> mjx
     return d
 
 
+def _joint_target(iface, env: UR5Env, m, state: EnvState, action, params: EnvParams):
+    """q_c, the joint target of an admittance control step: the interface's position command
+    p_c through DLS IK from the measured joints, in the grasp orientation (both laws)."""
+    p_c, q = iface.command(env, m, state, action, params)
+    return dyn.ik_dls(
+        kinematics.tcp_kinematics, q, p_c, env.grasp_rotation(q.dtype), env.cfg.ik_iters
+    )
+
+
 @dataclasses.dataclass(frozen=True, eq=False)
 class AdmittanceInterface:
     """The thesis's position-controlled UR5 as its text writes the law (SPEC section 2,
@@ -427,7 +436,8 @@ class AdmittanceInterface:
         """The translational K the action chooses, N/m."""
         return dyn.impedance(controller, action, params.law).k[:3]
 
-    def control(self, env: UR5Env, m, state: EnvState, action, params: EnvParams) -> mjx.Data:
+    def command(self, env: UR5Env, m, state: EnvState, action, params: EnvParams):
+        """(p_c, q) the law's position command (m) for the state and the measured joints."""
         cfg, law = env.cfg, params.law
         s, err, xdot = env.law_inputs(m, robot.refresh_arm(m, state.data), state.goal)
         ts = dyn.task_space(s.jac, s.mass, s.bias, s.grav, s.jdot_qdot, law.singular_damping)
@@ -435,9 +445,13 @@ class AdmittanceInterface:
             params.controller, cfg.phase, action, err, xdot, ts, s.pos, state.mass,
             cfg.control_dt, jnp.asarray(WORKSPACE_LOW), jnp.asarray(WORKSPACE_HIGH), law,
         )  # fmt: skip
-        q_c = dyn.ik_dls(
-            kinematics.tcp_kinematics, s.q, p_c, env.grasp_rotation(s.q.dtype), cfg.ik_iters
-        )
+        return p_c, s.q
+
+    def joint_target(self, env: UR5Env, m, state: EnvState, action, params: EnvParams):
+        return _joint_target(self, env, m, state, action, params)
+
+    def control(self, env: UR5Env, m, state: EnvState, action, params: EnvParams) -> mjx.Data:
+        q_c = self.joint_target(env, m, state, action, params)
         return _servo_track(env, m, state, q_c, params)
 
 
@@ -472,11 +486,11 @@ class ThesisCodeAdmittance:
         )  # fmt: skip
         return p_c, s.q
 
+    def joint_target(self, env: UR5Env, m, state: EnvState, action, params: EnvParams):
+        return _joint_target(self, env, m, state, action, params)
+
     def control(self, env: UR5Env, m, state: EnvState, action, params: EnvParams) -> mjx.Data:
-        p_c, q = self.command(env, m, state, action, params)
-        q_c = dyn.ik_dls(
-            kinematics.tcp_kinematics, q, p_c, env.grasp_rotation(q.dtype), env.cfg.ik_iters
-        )
+        q_c = self.joint_target(env, m, state, action, params)
         return _servo_track(env, m, state, q_c, params)
 
 
