@@ -28,23 +28,13 @@ import time
 
 import jax
 import jax.numpy as jnp
-from _report import write_json
+from _report import best_time, write_json
 
 from vicjax import dynamics as dyn
 from vicjax import env as vic_env
 from vicjax._mjx import mjx
 
 WARM_STEPS = 5  # control steps of random actions before the states are timed
-
-
-def _best(fn, *args, repeats=5):
-    jax.block_until_ready(fn(*args))
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn(*args))
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def profile(law: str, n: int, control_dt: float, settle_dt: float) -> dict:
@@ -114,7 +104,7 @@ def profile(law: str, n: int, control_dt: float, settle_dt: float) -> dict:
     t0 = time.perf_counter()
     progs["raw_replay"] = jax.jit(raw_replay).lower(*args["raw_replay"]).compile()
     compile_s["raw_replay"] = time.perf_counter() - t0
-    seconds = {name: _best(progs[name], *args[name]) for name in progs}
+    seconds = {name: best_time(progs[name], *args[name], repeats=5) for name in progs}
     physics = n * steps
     return {
         "law": law,

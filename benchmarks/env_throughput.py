@@ -21,23 +21,13 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 
 import jax
-from _report import write_json
+from _report import best_time, write_json
 
 from vicjax import dynamics as dyn
 from vicjax import env as vic_env
 from vicjax._mjx import mjx
 
 CONTROL_STEPS = 10  # control steps per timed call
-
-
-def _best(fn, *args, repeats=3):
-    jax.block_until_ready(fn(*args))  # warm (already compiled)
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn(*args))
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 class Case:
@@ -86,8 +76,8 @@ class Case:
     def measure(self) -> dict:
         p = self.params
         state = jax.block_until_ready(self.compiled["reset"](jax.random.PRNGKey(0), p))
-        t_raw = _best(self.compiled["raw"], state.data)
-        t_env = _best(self.compiled["env"], state, jax.random.PRNGKey(1), p)
+        t_raw = best_time(self.compiled["raw"], state.data)
+        t_env = best_time(self.compiled["env"], state, jax.random.PRNGKey(1), p)
         physics_steps = CONTROL_STEPS * self.cfg.substeps * self.n
         return {
             "interface": self.interface,

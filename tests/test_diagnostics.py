@@ -1,9 +1,7 @@
 """benchmarks/greedy_diagnostics.py's measurements (issue 14: why a greedy policy does worse
 than the exploring one), on the fake environment's trainer: no MuJoCo program is compiled."""
 
-import importlib.util
-from pathlib import Path
-
+import _bench
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -14,17 +12,6 @@ from vicjax import env as E
 from vicjax import runner
 from vicjax.td3 import TD3Config, TD3Hparams
 from vicjax.trainer import Hyper, TrainSpec, make_trainer
-
-ROOT = Path(__file__).resolve().parents[1]
-
-
-def _module():
-    spec = importlib.util.spec_from_file_location(
-        "greedy_diagnostics", ROOT / "benchmarks" / "greedy_diagnostics.py"
-    )
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 @pytest.fixture(scope="module")
@@ -50,7 +37,9 @@ def test_greedy_and_exploring_on_the_same_episodes(trained):
     """Catches the exploring evaluation being the greedy one (no noise: equal returns) and
     the paired difference computed on other episodes (it must equal the rates' difference)."""
     progs, hyper, ts = trained
-    res = _module().policy_outcomes(progs, ts.td3.actor, hyper, jax.random.PRNGKey(3), 16)
+    res = _bench.load("greedy_diagnostics").policy_outcomes(
+        progs, ts.td3.actor, hyper, jax.random.PRNGKey(3), 16
+    )
     g, e = res["policies"]["greedy"], res["policies"]["exploring"]
     assert g["reward"] != e["reward"]
     d = res["greedy_minus_exploring_success"]["mean"]
@@ -63,7 +52,7 @@ def test_action_profile_reads_the_actor_and_the_critic(trained):
     a_z = +1 must show the critic preferring +1 on z. Catches the profile taken along the
     wrong axis or from the wrong network."""
     progs, hyper, ts = trained
-    diag = _module()
+    diag = _bench.load("greedy_diagnostics")
     res = diag.action_profile(ts, 32, jax.random.PRNGKey(1))
     assert res["states"] == 32
     for ax in res["axes"]:

@@ -2,9 +2,9 @@
 the rules that tie it to the lift and to episodes that run to the limit, its experiment
 configs against the physics they rely on, and the constant-K grid's bookkeeping."""
 
-import importlib.util
 from pathlib import Path
 
+import _bench
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -15,15 +15,6 @@ from vicjax import env as E
 ROOT = Path(__file__).resolve().parents[1]
 PRECISION = sorted((ROOT / "experiments" / "precision_lift").glob("*.toml"))
 G = 9.81
-
-
-def _grid_module():
-    spec = importlib.util.spec_from_file_location(
-        "grid", ROOT / "benchmarks" / "constant_k_grid.py"
-    )
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def test_precision_reward_terms():
@@ -85,7 +76,7 @@ def test_constant_grid_best_per_mass_and_single_loss():
     """benchmarks/constant_k_grid.best: the best K per mass, the best single K over all
     masses (equal weight) and what it loses per mass. Catches the single K chosen by its
     best mass instead of the mean, and the loss measured with the wrong sign."""
-    grid = _grid_module()
+    grid = _bench.load("constant_k_grid")
     res = {
         "masses_kg": [1.0, 4.0],
         "stiffness_n_per_m": [[1000.0] * 3, [2500.0] * 3, [4000.0] * 3],
