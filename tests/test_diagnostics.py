@@ -34,14 +34,17 @@ def trained():
 
 
 def test_greedy_and_exploring_on_the_same_episodes(trained):
-    """Catches the exploring evaluation being the greedy one (no noise: equal returns) and
-    the paired difference computed on other episodes (it must equal the rates' difference)."""
+    """Catches the exploring evaluation being the greedy one (no noise: equal returns), the
+    paired difference computed on other episodes (it must equal the rates' difference), and
+    evaluation rounds joined along the wrong axis."""
     progs, hyper, ts = trained
     res = _bench.load("greedy_diagnostics").policy_outcomes(
         progs, ts.td3.actor, hyper, jax.random.PRNGKey(3), 16
     )
     g, e = res["policies"]["greedy"], res["policies"]["exploring"]
     assert g["reward"] != e["reward"]
+    # 16 episodes are two rounds of 8: per-axis distances stay 3 (rounds joined on episodes)
+    assert len(g["final_distance_axes_m"]) == 3
     d = res["greedy_minus_exploring_success"]["mean"]
     assert d == pytest.approx(g["success"] - e["success"])
 

@@ -34,6 +34,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from vicjax import dynamics as dyn
+from vicjax import runner
 from vicjax.runner import Programs
 from vicjax.trainer import BIN_NAMES, MASS_BINS, Hyper, Policy, mass_bins
 
@@ -42,10 +43,6 @@ ORACLE_BIN_KG = 0.25
 
 def _slot(tree, i):
     return jax.tree.map(lambda x: x[i], tree)
-
-
-def _stack(trees):
-    return jax.tree.map(lambda *xs: jnp.stack(xs), *trees)
 
 
 def check_shared_env(hyper: Hyper, members: int) -> None:
@@ -71,20 +68,12 @@ def grid_actions(levels: int, low: float = -1.0) -> np.ndarray:
 
 
 def _rounds(progs: Programs, actor, hyper: Hyper, key, n: int, pol: Policy):
-    """The learned/constant/random evaluation of every member slot on the episodes of `key`
-    (one per slot), in rounds of num_envs; returns (end metrics, stiffness (T, E, 3), live)
-    with a leading member axis."""
-    rounds = math.ceil(n / progs.spec.num_envs)
-    keys = jax.vmap(lambda k: jax.random.split(k, rounds), out_axes=1)(key)
-    ends, ks, lives = [], [], []
-    for k in keys:
-        ev = jax.device_get(progs.evaluate(actor, k, hyper, pol))
-        ends.append(ev.end)
-        ks.append(np.asarray(ev.frames.stiffness))
-        lives.append(np.asarray(ev.live))
-    # ends are (members, B, ...): episodes on axis 1; frames (members, T, B, ...): on axis 2
-    end = jax.tree.map(lambda *xs: np.concatenate(xs, axis=1), *ends)
-    return end, np.concatenate(ks, axis=2), np.concatenate(lives, axis=2)
+    """(end metrics, stiffness (M, T, E, 3), live (M, T, E)) of `runner.rounds`, episodes
+    concatenated after the member axis."""
+    evs = runner.rounds(progs, actor, hyper, key, n, pol)
+    end = jax.tree.map(lambda *xs: np.concatenate(xs, axis=1), *[ev.end for ev in evs])
+    k = np.concatenate([np.asarray(ev.frames.stiffness) for ev in evs], axis=2)
+    return end, k, np.concatenate([np.asarray(ev.live) for ev in evs], axis=2)
 
 
 def _outcome(end) -> dict[str, np.ndarray]:
@@ -165,7 +154,7 @@ def compare(progs: Programs, actor, hyper: Hyper, key, n: int, levels: int) -> d
 
     law = jax.device_get(ref.env.law)
     lo, hi = np.asarray(law.k_low)[0], np.asarray(law.k_high)[0]
-    k_grid = lo + 0.5 * (actions + 1.0) * (hi - lo)  # N/m under the vic law (thesis_text)
+    k_grid = np.asarray(dyn.action_to_stiffness(actions, lo, hi))  # N/m (thesis_text)
     if progs.spec.env.law == "thesis_code":
         k_grid = actions * np.asarray(ref.env.code.k_high)[0] * dyn.CM_PER_M
     coarse = np.asarray(mass_bins(mass))  # (E, bins) one-hot of BIN_NAMES

@@ -297,7 +297,7 @@ class Environment:
         key, k_reset = jax.random.split(state.key)
         s = self.step_env(state._replace(key=key), action, params)
         timeout = (s.t >= self.cfg.episode_steps) & ~s.terminated
-        observed = getattr(self.cfg, "time_observed", False)  # (a fake env's config may lack it)
+        observed = self.cfg.time_observed
         terminated = s.terminated | (timeout & observed)
         truncated = timeout & (not observed)
         done = terminated | truncated
@@ -414,23 +414,30 @@ def _servo_track(env: UR5Env, m, state: EnvState, q_c, params: EnvParams) -> mjx
     return d
 
 
-def _joint_target(iface, env: UR5Env, m, state: EnvState, action, params: EnvParams):
-    """q_c, the joint target of an admittance control step: the interface's position command
-    p_c through DLS IK from the measured joints, in the grasp orientation (both laws)."""
-    p_c, q = iface.command(env, m, state, action, params)
-    return dyn.ik_dls(
-        kinematics.tcp_kinematics, q, p_c, env.grasp_rotation(q.dtype), env.cfg.ik_iters
-    )
-
-
-@dataclasses.dataclass(frozen=True, eq=False)
-class AdmittanceInterface:
-    """The thesis's position-controlled UR5 as its text writes the law (SPEC section 2,
-    env.law = "thesis_text"): W -> admittance -> position command -> DLS IK -> joint servos
-    tracking the target over the move, then holding it for the settle."""
+class _ServoInterface:
+    """What both admittance laws share: the joint servos hold the start pose, a control step
+    turns the law's position command (the subclass's `command`) into the joint target q_c by
+    DLS IK in the grasp orientation, and the servos track it (`_servo_track`)."""
 
     def arm_ctrl(self, q_arm):
         return q_arm  # the servos hold the start pose
+
+    def joint_target(self, env: UR5Env, m, state: EnvState, action, params: EnvParams):
+        """q_c, the joint target of the control step."""
+        p_c, q = self.command(env, m, state, action, params)
+        return dyn.ik_dls(
+            kinematics.tcp_kinematics, q, p_c, env.grasp_rotation(q.dtype), env.cfg.ik_iters
+        )
+
+    def control(self, env: UR5Env, m, state: EnvState, action, params: EnvParams) -> mjx.Data:
+        return _servo_track(env, m, state, self.joint_target(env, m, state, action, params), params)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class AdmittanceInterface(_ServoInterface):
+    """The thesis's position-controlled UR5 as its text writes the law (SPEC section 2,
+    env.law = "thesis_text"): W -> admittance -> position command -> DLS IK -> joint servos
+    tracking the target over the move, then holding it for the settle."""
 
     def stiffness(self, controller, action, params: EnvParams):
         """The translational K the action chooses, N/m."""
@@ -447,16 +454,9 @@ class AdmittanceInterface:
         )  # fmt: skip
         return p_c, s.q
 
-    def joint_target(self, env: UR5Env, m, state: EnvState, action, params: EnvParams):
-        return _joint_target(self, env, m, state, action, params)
-
-    def control(self, env: UR5Env, m, state: EnvState, action, params: EnvParams) -> mjx.Data:
-        q_c = self.joint_target(env, m, state, action, params)
-        return _servo_track(env, m, state, q_c, params)
-
 
 @dataclasses.dataclass(frozen=True, eq=False)
-class ThesisCodeAdmittance:
+class ThesisCodeAdmittance(_ServoInterface):
     """The thesis's position-controlled UR5 as its code ran the law (SPEC 2b, env.law =
     "thesis_code"): `dynamics.thesis_code_command` (positions in cm, K per cm, the 0.01-scaled
     step without 1/2, the lift's K_a sign, the step clip, the code's box with z relative to the
@@ -467,9 +467,6 @@ class ThesisCodeAdmittance:
     everywhere in vicjax; the code's was the flange, a fixed offset along the tool axis
     (vertical in the grasp orientation), so only the box's z bounds move with it: they are
     taken relative to the grasp height of the same point."""
-
-    def arm_ctrl(self, q_arm):
-        return q_arm  # the servos hold the start pose
 
     def stiffness(self, controller, action, params: EnvParams):
         """The translational K the action chooses, N/m (the code's K is per cm)."""
@@ -485,13 +482,6 @@ class ThesisCodeAdmittance:
             state.grasp_z, code,
         )  # fmt: skip
         return p_c, s.q
-
-    def joint_target(self, env: UR5Env, m, state: EnvState, action, params: EnvParams):
-        return _joint_target(self, env, m, state, action, params)
-
-    def control(self, env: UR5Env, m, state: EnvState, action, params: EnvParams) -> mjx.Data:
-        q_c = self.joint_target(env, m, state, action, params)
-        return _servo_track(env, m, state, q_c, params)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

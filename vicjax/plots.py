@@ -174,15 +174,11 @@ def sweep_curves(out: Path, members, rows: list[list[dict]], swept: list[str]) -
     return written
 
 
-def comparison_stiffness(comparison: dict, path: Path, period: float) -> Path:
-    """stiffness_by_mass.png of a sweep's comparison (vicjax.compare): per variant, the learned
-    stiffness against time, mean over seeds, for each mass bin (k_x and k_z; k_y follows
-    k_x), with the best constant's K_z dotted."""
+def comparison_stiffness(comparison: dict, variants: dict, path: Path, period: float) -> Path:
+    """stiffness_by_mass.png of a sweep's comparison (vicjax.compare): per variant (name ->
+    member positions, `compare.by_variant`), the learned stiffness against time, mean over
+    seeds, for each mass bin (k_x and k_z; k_y follows k_x), the best constant's K_z dotted."""
     plt = _plt()
-    variants: dict[str, list[int]] = {}
-    for i, v in enumerate(comparison["member_values"]):
-        name = ", ".join(f"{k}={v[k]}" for k in v if k != "seed") or "all"
-        variants.setdefault(name, []).append(i)
     fig, axes = plt.subplots(
         1, len(variants), figsize=(4.6 * len(variants), 3.8), squeeze=False, sharey=True
     )

@@ -275,26 +275,29 @@ def policy(progs: Programs, kind: int, action=None, members: int | None = None) 
     return p
 
 
-def episodes(progs: Programs, actor, hyper: Hyper, key, n: int, pol: Policy | None = None):
-    """(EpisodeSums, each episode's end metrics) of `pol`'s first episodes (default the
-    learned greedy policy) from fresh resets, in rounds of num_envs until at least `n` are
-    counted; the same key gives every policy the same episodes. For a sweep, `key` is one
-    key per member and the episode axis is the last."""
-    rounds = math.ceil(n / progs.spec.num_envs)
+def rounds(progs: Programs, actor, hyper: Hyper, key, n: int, pol: Policy | None = None):
+    """`pol`'s evaluations (default the learned greedy policy) from fresh resets, in rounds of
+    num_envs until at least `n` episodes are counted, each on the host; the same key gives
+    every policy the same episodes. For a sweep, `key` is one key per member."""
+    count = math.ceil(n / progs.spec.num_envs)
     if progs.members:
-        keys = jax.vmap(lambda k: jax.random.split(k, rounds), out_axes=1)(key)
+        keys = jax.vmap(lambda k: jax.random.split(k, count), out_axes=1)(key)
         members = key.shape[0]
     else:
-        keys = jax.random.split(key, rounds)
+        keys = jax.random.split(key, count)
         members = None
     if pol is None:
         pol = policy(progs, Policy.LEARNED, members=members)
-    total, ends = None, []
-    for k in keys:
-        ev = jax.device_get(progs.evaluate(actor, k, hyper, pol))
-        total = ev.sums if total is None else jax.tree.map(lambda a, b: a + b, total, ev.sums)
-        ends.append(ev.end)
-    return total, jax.tree.map(lambda *xs: np.concatenate(xs, axis=-1), *ends)
+    return [jax.device_get(progs.evaluate(actor, k, hyper, pol)) for k in keys]
+
+
+def episodes(progs: Programs, actor, hyper: Hyper, key, n: int, pol: Policy | None = None):
+    """(EpisodeSums, each episode's end metrics) of `rounds`: the end metrics are
+    concatenated along the episode axis (after the member axis of a sweep)."""
+    evs = rounds(progs, actor, hyper, key, n, pol)
+    total = jax.tree.map(lambda *xs: sum(xs[1:], xs[0]), *[ev.sums for ev in evs])
+    axis = 1 if progs.members else 0
+    return total, jax.tree.map(lambda *xs: np.concatenate(xs, axis=axis), *[ev.end for ev in evs])
 
 
 def evaluate(progs: Programs, actor, hyper: Hyper, key, n: int) -> EpisodeSums:

@@ -396,6 +396,7 @@ def main(argv=None) -> int:
             (out / name).write_text(json.dumps(comparison, indent=1) + "\n")
             plots.comparison_stiffness(
                 comparison,
+                compare.by_variant(comparison),
                 out / f"stiffness_by_mass_{g.members[0].index:03d}.png",
                 g.progs.spec.env.period,
             )
