@@ -17,54 +17,43 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from vicjax.arm_model import (  # noqa: E402
+    ARMATURE,
+    CUBE_HALF,
+    CYLINDERS,
+    FINGER_COM_Z,
+    FINGER_INERTIA,
+    FINGER_MASS,
+    LINK_COM,
+    LINK_MASS,
+    PAD_HALF,
+    PALM_HALF,
+    PALM_MASS,
+    STROKE,
+    box_inertia,
+    cylinder_inertia,
+)
 from vicjax.kinematics import Q_HOME, TOOL_LENGTH, UR5_A, UR5_ALPHA, UR5_D  # noqa: E402
 
-# --- SPEC section 1: UR5 (CB-series) masses and centres of mass in DH frame i ----------------
-MASS = (3.7, 8.393, 2.275, 1.219, 1.219, 0.1879)
-COM = (
-    (0.0, -0.02561, 0.00193),
-    (0.2125, 0.0, 0.11336),
-    (0.11993, 0.0, 0.0265),
-    (0.0, -0.0018, 0.01634),
-    (0.0, 0.0018, 0.01634),
-    (0.0, 0.0, -0.001159),
-)
+# --- SPEC section 1: the UR5's masses, centres of mass, inertia approximations and the gripper
+# come from the law's own model of the arm (vicjax.arm_model), so the scene and the model can
+# never disagree; this script only turns them into MJCF.
+MASS, COM = LINK_MASS, LINK_COM
 # (a, d, alpha, mass, com) per link; the geometry comes from vicjax.kinematics.
 DH = tuple(zip(UR5_A, UR5_D, UR5_ALPHA, MASS, COM, strict=True))
 JOINTS = ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3")
 TORQUE_LIMIT = (150.0, 150.0, 150.0, 28.0, 28.0, 28.0)
 JOINT_LIMIT = (2 * math.pi, 2 * math.pi, math.pi, 2 * math.pi, 2 * math.pi, 2 * math.pi)
-# Reflected rotor inertia of a ~100:1 harmonic drive (rotor ~1e-5 kg m^2 x 101^2 ~ 0.1).
-ARMATURE = (0.1, 0.1, 0.1, 0.05, 0.05, 0.05)
 # Viscous joint friction (N m s/rad); small, so the law's model of the arm stays nearly exact.
 JOINT_DAMPING = (0.5, 0.5, 0.5, 0.2, 0.2, 0.2)
 # Joint position servos of the `admittance` interface: kp (N m/rad), kv (N m s/rad).
 SERVO_KP = (4000.0, 4000.0, 4000.0, 500.0, 500.0, 500.0)
 SERVO_KV = (300.0, 300.0, 300.0, 25.0, 25.0, 25.0)
 
-# Solid-cylinder approximation of each link around its centre of mass:
-# (radius m, length m, axis in DH frame i). Radii and lengths follow the UR5's outer shell;
-# the long links (2, 3) lie along x_i, links 1, 4, 5 along y_i (the previous joint's axis),
-# the wrist-3 flange disc along z_6.
-CYLINDERS = (
-    (0.060, 0.150, "y"),
-    (0.060, 0.425, "x"),
-    (0.050, 0.392, "x"),
-    (0.045, 0.120, "y"),
-    (0.045, 0.120, "y"),
-    (0.0375, 0.045, "z"),
-)
-
 # --- gripper, cube, table (SPEC section 1) ---------------------------------------------------
-STROKE = 0.085  # maximum opening between the pads, m
-PAD_HALF = (0.015, 0.005, 0.02)  # pad half sizes: along flange x, closing axis y, tool axis z
-PALM_HALF = (0.035, 0.06, 0.03)
-PALM_MASS = 0.7
-FINGER_MASS = 0.1
 FINGER_FORCE = 60.0  # N, the force-limited finger servo: squeeze per pad
 FINGER_KP = 4000.0
 FINGER_KV = 40.0
-CUBE_HALF = 0.025
 FRICTION = 1.0
 HOME = Q_HOME
 
@@ -81,14 +70,6 @@ def _v(xs) -> str:
 def _rx(alpha: float) -> np.ndarray:
     c, s = math.cos(alpha), math.sin(alpha)
     return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
-def cylinder_inertia(mass: float, radius: float, length: float, axis: str) -> np.ndarray:
-    """Inertia of a solid cylinder about its centre, in DH frame i."""
-    axial = mass * radius**2 / 2.0
-    trans = mass * (3.0 * radius**2 + length**2) / 12.0
-    diag = {"x": (axial, trans, trans), "y": (trans, axial, trans), "z": (trans, trans, axial)}
-    return np.diag(diag[axis])
 
 
 def link_inertial(i: int) -> tuple[np.ndarray, np.ndarray]:
@@ -177,7 +158,7 @@ def _gripper() -> str:
     for side, sign in (("left", 1.0), ("right", -1.0)):
         fingers.append(
             f"""<body name="finger_{side}" pos="0 {_f(sign * py)} {_f(pz + PAD_HALF[2])}">
-  <inertial pos="0 0 -0.03" mass="{_f(FINGER_MASS)}" diaginertia="4e-5 4e-5 1e-5"/>
+  <inertial pos="0 0 {_f(FINGER_COM_Z)}" mass="{_f(FINGER_MASS)}" diaginertia="{_v(FINGER_INERTIA)}"/>
   <joint name="finger_{side}" type="slide" axis="0 {_f(sign)} 0" range="0 {_f(half)}"
          armature="0.05" damping="2"/>
   <geom class="visual" type="box" size="{_v((px, py, 0.05))}" pos="0 0 -0.05"/>
@@ -190,18 +171,13 @@ def _gripper() -> str:
      distance of its pad's inner face from the centre line, so the opening is twice it. -->
 <body name="gripper" pos="0 0 {_f(d6)}">
   <inertial pos="0 0 {_f(PALM_HALF[2])}" mass="{_f(PALM_MASS)}"
-            diaginertia="{_v(_box_inertia(PALM_MASS, PALM_HALF))}"/>
+            diaginertia="{_v(box_inertia(PALM_MASS, PALM_HALF))}"/>
   <geom class="visual" type="box" size="{_v(PALM_HALF)}" pos="0 0 {_f(PALM_HALF[2])}"/>
   <site name="tcp" pos="0 0 {_f(TOOL_LENGTH)}" size="0.008" rgba="0 1 0 1"/>
   {fingers[0].replace(chr(10), chr(10) + "  ")}
   {fingers[1].replace(chr(10), chr(10) + "  ")}
 </body>
 """
-
-
-def _box_inertia(mass: float, half: tuple[float, float, float]) -> tuple[float, float, float]:
-    x, y, z = (2 * h for h in half)
-    return (mass * (y * y + z * z) / 12, mass * (x * x + z * z) / 12, mass * (x * x + y * y) / 12)
 
 
 _HEADER = """<!-- Generated by assets/generate.py from SPEC section 1; edit the script, not this file.

@@ -92,14 +92,14 @@
                   <geom class="visual" type="box" size="0.035 0.06 0.03" pos="0 0 0.03"/>
                   <site name="tcp" pos="0 0 0.15" size="0.008" rgba="0 1 0 1"/>
                   <body name="finger_left" pos="0 0.005 0.15">
-                    <inertial pos="0 0 -0.03" mass="0.1" diaginertia="4e-5 4e-5 1e-5"/>
+                    <inertial pos="0 0 -0.03" mass="0.1" diaginertia="4e-05 4e-05 1e-05"/>
                     <joint name="finger_left" type="slide" axis="0 1 0" range="0 0.0425"
                            armature="0.05" damping="2"/>
                     <geom class="visual" type="box" size="0.015 0.005 0.05" pos="0 0 -0.05"/>
                     <geom name="pad_left" class="pad" type="box" size="0.015 0.005 0.02"/>
                   </body>
                   <body name="finger_right" pos="0 -0.005 0.15">
-                    <inertial pos="0 0 -0.03" mass="0.1" diaginertia="4e-5 4e-5 1e-5"/>
+                    <inertial pos="0 0 -0.03" mass="0.1" diaginertia="4e-05 4e-05 1e-05"/>
                     <joint name="finger_right" type="slide" axis="0 -1 0" range="0 0.0425"
                            armature="0.05" damping="2"/>
                     <geom class="visual" type="box" size="0.015 0.005 0.05" pos="0 0 -0.05"/>

@@ -64,7 +64,8 @@ study)
 code-study | precision)
     # a resumable study: its folder under results/ travels with the working tree, so the
     # next call goes on with the programs not yet done
-    name=$([ "$1" = precision ] && echo precision_lift || echo thesis_code_study)
+    # (MJX's studies: the CPU engine's own go to results/precision_lift, thesis_code_study)
+    name=$([ "$1" = precision ] && echo precision_lift_mjx || echo thesis_code_study_mjx)
     config=$([ "$1" = precision ] && echo precision_lift_study || echo thesis_code_study)
     timeout "${2:-540}" python3 -m vicjax.sweep --config "experiments/$config.toml" \
         --out "results/$name" --resume 2>&1 | quiet | tee -a "$out/$name.log" | tail -40

@@ -54,7 +54,7 @@ def run_seed(progs, cfg: vcfg.Config, hyper, seed: int, target: float, max_chunk
         t1 = time.perf_counter()
         key = jax.random.fold_in(k_eval, c.index)
         sums = runner.evaluate(progs, c.state.td3.actor, hyper, key, spec.num_envs)
-        ev = runner.eval_report(sums, cfg.env.mass_range)
+        ev = runner.eval_report(sums, cfg.env)
         eval_s += time.perf_counter() - t1
         evals.append(
             {

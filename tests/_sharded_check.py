@@ -17,6 +17,8 @@ from vicjax import parallel, runner, sweep
 from vicjax.trainer import make_trainer
 
 SMOKE_SWEEP = sys.argv[1]
+# the fake environment stands in for the UR5: the engine only has to allow several devices
+MJX = 'env.engine="mjx"'
 assert len(jax.devices()) == 4, jax.devices()
 LR = vcfg.load(SMOKE_SWEEP).td3.lr
 
@@ -35,7 +37,7 @@ def n_devices(x):
 def train_state(devices, seed=0):
     """One chunk of the plain training run's programs and keys, on `devices` devices (the
     mesh `runner.programs` makes for train.devices, with the fake environment)."""
-    cfg = vcfg.load(SMOKE_SWEEP, [f"train.devices={devices}", f"train.seed={seed}"])
+    cfg = vcfg.load(SMOKE_SWEEP, [f"train.devices={devices}", f"train.seed={seed}", MJX])
     spec = cfg.spec()
     m = runner.device_mesh(spec, devices)
     split = None if m is None else parallel.leading(m)
@@ -48,7 +50,7 @@ def train_state(devices, seed=0):
 one, s1 = train_state(1)
 
 # ---- a sweep of 3 seeds over 4 devices: padded to 4, members split over the devices ---------
-over = ["train.devices=4", "sweep.seeds=[0, 1, 2]", "sweep.grid={}"]
+over = ["train.devices=4", "sweep.seeds=[0, 1, 2]", "sweep.grid={}", MJX]
 spec = vcfg.load(SMOKE_SWEEP).spec()
 g = sweep.prepare(sweep.expand(vcfg.load(SMOKE_SWEEP, over)), env=FakeEnv(spec.env))
 assert g.padding == 1

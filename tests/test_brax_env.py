@@ -67,7 +67,7 @@ def _unroll_fn():
         at_tcp = (terminate & (slot == 0))[:, None]
         goal = jnp.where(at_tcp, vic_env.UR5Env.obs_position(state.obs), ps.goal)
         nan = (terminate & (slot == 1))[:, None]
-        data = ps.data.replace(qvel=jnp.where(nan, jnp.nan, ps.data.qvel))
+        data = ps.data._replace(qvel=jnp.where(nan, jnp.nan, ps.data.qvel))
         start = state.replace(pipeline_state=ps._replace(goal=goal, data=data))
 
         def body(s, k):

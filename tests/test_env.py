@@ -1,4 +1,8 @@
-"""Batched environments on a CPU: tiny batches, few substeps, properties rather than learning."""
+"""Batched environments on a CPU: tiny batches, few substeps, properties rather than learning.
+
+Physics facts that need no MJX are tested on the C MuJoCo engine (`env.engine = "mujoco"`),
+whose programs compile in seconds; that MJX steps the same worlds alike is
+tests/test_engines.py's job."""
 
 import functools
 import subprocess
@@ -21,8 +25,10 @@ pytestmark = pytest.mark.xdist_group("env")
 
 
 @functools.cache
-def _env(phase="lift", interface="admittance", obs="rich", control_dt=0.04):
-    cfg = E.EnvConfig(phase=phase, interface=interface, obs=obs, num_envs=N, control_dt=control_dt)
+def _env(phase="lift", interface="admittance", obs="rich", control_dt=0.04, engine="mujoco"):
+    cfg = E.EnvConfig(
+        phase=phase, interface=interface, obs=obs, num_envs=N, control_dt=control_dt, engine=engine
+    )
     env = E.UR5Env.create(cfg)
     return env, jax.jit(env.reset), jax.jit(env.step)
 
@@ -142,7 +148,7 @@ def test_opening_the_gripper_during_a_lift_drops_the_cube():
     r = env.robot
     goal = s.goal.at[:, 2].set(0.3)
     s = s._replace(
-        goal=goal, data=s.data.replace(ctrl=s.data.ctrl.at[:, r.finger_act].set(r.finger_open))
+        goal=goal, data=s.data._replace(ctrl=s.data.ctrl.at[:, r.finger_act].set(r.finger_open))
     )
     dropped = np.zeros(N, bool)
     for _ in range(8):
@@ -156,7 +162,7 @@ def test_non_finite_state_diverges_resets_and_stays_finite():
     env, reset, step = _env()
     p = _params(env)
     s = reset(jax.random.PRNGKey(4), p)
-    bad = s._replace(data=s.data.replace(qvel=s.data.qvel.at[0, 0].set(jnp.nan)))
+    bad = s._replace(data=s.data._replace(qvel=s.data.qvel.at[0, 0].set(jnp.nan)))
     nxt = step(bad, jnp.zeros((N, 3)), p)
     assert bool(nxt.metrics.diverged[0]) and bool(nxt.terminated[0])
     assert not np.any(np.asarray(nxt.metrics.diverged[1:]))

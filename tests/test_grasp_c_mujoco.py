@@ -12,13 +12,12 @@ searches may run to 30 (6.8 mm). A 1 kg cube rarely needs more than 10 evaluatio
 17) and holds either way. Nothing here compiles MJX; the start comes from the environment's
 own IK (a small jitted DH program) and `robot.grasp_qpos`, through `UR5Env._grasped`.
 
-The host model gets its cube mass the way C MuJoCo needs it: the fields `with_cube_mass` sets,
-then `mj_setConst`. Without it C MuJoCo keeps the compiled 1 kg mass matrix of the cube (a
-`body_simple` body's M comes from dof_M0) under a 4 kg weight, and every 4 kg lift explodes
-whatever the solver settings; `_host_model` checks that the mass matrix really changed.
+The host model is the C MuJoCo engine's own world for that mass (`HostWorlds.models`: the cube's
+body_mass and body_inertia, then `mj_setConst`). Without mj_setConst C MuJoCo keeps the
+compiled 1 kg mass matrix of the cube (a `body_simple` body's M comes from dof_M0) under a 4 kg
+weight, and every 4 kg lift explodes whatever the solver settings; `_host_model` checks that
+the mass matrix really changed.
 """
-
-import copy
 
 import jax
 import jax.numpy as jnp
@@ -28,6 +27,7 @@ import pytest
 
 from vicjax import env as E
 from vicjax import robot
+from vicjax.env.engine_mujoco import HostWorlds
 
 GRID = 4  # cube positions per axis over the spawn area: GRID**2 lifts per mass
 HOLD_S = 0.3  # s the raised target is held after the move
@@ -54,15 +54,9 @@ def scene():
 
 
 def _host_model(r: robot.Robot, mass: float) -> mujoco.MjModel:
-    """A copy of the scene's MjModel (its own options) with the cube mass `mass`: the fields
-    `robot.with_cube_mass` writes, then mj_setConst so C MuJoCo's compile-time mass constants
-    follow."""
-    m = copy.deepcopy(r.mj_model)
-    b, scale = r.cube_body, mass / r.ref_cube_mass
-    m.body_mass[b] = mass
-    m.body_inertia[b] = r.mj_model.body_inertia[b] * scale
-    m.body_invweight0[b] = r.mj_model.body_invweight0[b] / scale
-    mujoco.mj_setConst(m, mujoco.MjData(m))
+    """The C MuJoCo engine's world for a cube of `mass` kg (the scene's options, its cube's
+    mass and inertia written and mj_setConst run, as every world of a batch gets them)."""
+    m = HostWorlds(r, nthread=1).models(np.array([mass]))[0]
     d = mujoco.MjData(m)
     mujoco.mj_forward(m, d)
     full = np.zeros((m.nv, m.nv))
@@ -73,8 +67,9 @@ def _host_model(r: robot.Robot, mass: float) -> mujoco.MjModel:
 
 def _lift(env, grasp, m: mujoco.MjModel, point) -> dict:
     """Grasped at rest at `point` as the lift episode starts, then the servo target moves
-    linearly to the IK solution LIFT_HEIGHT above over control_dt (as `_servo_track` streams
-    it) and is held for HOLD_S. Returns the worst cube-TCP offset and relative speed."""
+    linearly to the IK solution LIFT_HEIGHT above over control_dt (as the admittance
+    interfaces' `servo_targets` stream it) and is held for HOLD_S. Returns the worst cube-TCP
+    offset and relative speed."""
     r, cfg = env.robot, env.cfg
     q0, qpos = (np.asarray(x, np.float64) for x in grasp(jnp.asarray(point, jnp.float32)))
     top = np.asarray(point) + np.array([0.0, 0.0, E.LIFT_HEIGHT])

@@ -1,6 +1,7 @@
 """The thesis code's law (SPEC 2b) in the environment: `env.law = "thesis_code"`, the settle
 after each move, and the gravity-compensated servo, measured on a CPU with two environments
-(1 kg and 4 kg) in the code's lift timing.
+(1 kg and 4 kg) in the code's lift timing, on the C MuJoCo engine (a physics fact needs no MJX; the
+engines agree by tests/test_engines.py).
 
 Timing: the code published a joint trajectory lasting t = 0.2 s and slept 0.5 s from the same
 moment before it read the next state (its listing, L3:357-362), so its period was 0.5 s: here
@@ -24,10 +25,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from vicjax import arm_model, kinematics
 from vicjax import config as vcfg
 from vicjax import dynamics as dyn
 from vicjax import env as E
-from vicjax import kinematics, robot
 
 pytestmark = pytest.mark.xdist_group("thesis_code_env")  # one worker compiles these programs
 
@@ -42,7 +43,7 @@ G = 9.81
 def _env(servo):
     cfg = E.EnvConfig(
         phase="lift", law="thesis_code", servo=servo, obs="thesis", num_envs=N,
-        control_dt=MOVE, settle_dt=SETTLE,
+        control_dt=MOVE, settle_dt=SETTLE, engine="mujoco",
     )  # fmt: skip
     env = E.UR5Env.create(cfg)
     return env, jax.jit(env.transition)
@@ -56,11 +57,12 @@ def _programs():
 
 
 def _probe_one(st, action, p, grasp_z):
-    """The law's terms at one environment's state, built from robot and dynamics (not from the
-    env's own wiring): (p_c, TCP position, gamma_z, zdot). grasp_z is passed by the test."""
+    """The law's terms at one environment's state, built from the arm model and dynamics (not
+    from the env's own wiring): (p_c, TCP position, gamma_z, zdot). grasp_z is passed by the
+    test."""
     env, _ = _env("plain")
-    m = env.model(st.mass)
-    arm = robot.arm_state(env.robot, m, robot.refresh_arm(m, st.data))
+    r = env.robot
+    arm = arm_model.arm_state(st.data.qpos[r.arm_qpos], st.data.qvel[r.arm_dof])
     r_grasp = kinematics.tcp_pose(jnp.asarray(kinematics.Q_HOME, arm.q.dtype))[1]
     err = jnp.concatenate([st.goal - arm.pos, kinematics.orientation_error(arm.rot, r_grasp)])
     xdot = arm.jac @ arm.qdot

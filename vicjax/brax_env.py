@@ -129,7 +129,7 @@ class VicjaxEnv(brax_envs.Env):
 
     @property
     def backend(self) -> str:
-        return "mjx"
+        return self._env.cfg.engine  # "mjx", or "mujoco" (C MuJoCo on the CPU)
 
 
 def _factory(phase: str):

@@ -120,6 +120,11 @@ class EnvSection:
         "within success_dist to the end, a bonus per step held, a cost per kN/m of stiffness)",
     )  # fmt: skip
     hold_bonus: float = _f(10.0, "traced", 0.0, 1e6, doc="precision: reward per step held")
+    engine: str = _f(
+        "mjx", "static", choices=vic_env.ENGINES,
+        doc="the physics engine: mjx (MJX, in the jitted program; the GPU engine) or mujoco "
+        "(C MuJoCo on this machine's CPU threads, called from the jitted program)",
+    )  # fmt: skip
     stiffness_cost: float = _f(
         1.0, "traced", 0.0, 1e6, doc="precision: cost per step per kN/m of mean translational K"
     )
@@ -188,6 +193,7 @@ class Config:
             servo=e.servo,
             settle_dt=e.settle_dt,
             task=e.task,
+            engine=e.engine,
         )
         td3 = TD3Config(
             obs_dim=env.obs_dim,
@@ -385,6 +391,11 @@ def _check_rules(cfg: Config) -> None:
         raise ConfigError(
             f"env.payload_comp ({e.payload_comp:g}) is the joint servos' payload feedforward and "
             f"needs env.interface = 'admittance', got {e.interface!r}"
+        )
+    if e.engine == "mujoco" and cfg.train.devices != 1:
+        raise ConfigError(
+            f"train.devices must be 1 with env.engine = 'mujoco', got {cfg.train.devices}: C "
+            "MuJoCo steps every world on this machine's CPU threads, whatever the devices"
         )
     if t.batch_size > t.buffer_size:
         raise ConfigError(

@@ -1,4 +1,4 @@
-"""`python -m vicjax.evaluate RUN_DIR [--episodes N] [--checkpoint PATH] [--out DIR] [--video]`
+"""`python -m vicjax.evaluate RUN_DIR [--engine E] [--episodes N] [--checkpoint P] [--out D]`
 
 Re-evaluates a run's checkpoint (its policy alone) with the greedy policy and writes the same
 `eval.json` as training does (success overall and by mass bin, final distance), plus the
@@ -9,6 +9,13 @@ cubes. `--video` renders a few of those greedy episodes with MuJoCo's offscreen 
 the very states the evaluation produced (`episodes.mp4`, and `episodes.gif` for READMEs), the
 goal marked, the cube's mass and the chosen stiffness per axis in a side panel. Exits 2 with
 one line on a bad run folder or checkpoint.
+
+`--engine` judges the policy in another physics engine than it was trained in (sim-to-sim: a
+policy trained in MJX judged in C MuJoCo, the reference simulator, or the other way): the
+evaluation runs on that engine, on the same episodes (masses, starts, goals: they are drawn
+from the run's seed, whatever the engine), `eval.json` names the engine, and `sim_to_sim.json`
+puts both engines side by side on those episodes (success, held, final error per axis, per
+mass bin, and the paired difference with its 95% CI), also printed as a table.
 """
 
 from __future__ import annotations
@@ -24,6 +31,7 @@ import numpy as np
 from vicjax import checkpoint as ckpt
 from vicjax import config as vcfg
 from vicjax import plots, render, runner
+from vicjax.env import ENGINES
 from vicjax.trainer import BIN_NAMES, Evaluation, mass_bins
 
 
@@ -45,6 +53,12 @@ def main(argv=None) -> int:
         prog="python -m vicjax.evaluate", description=__doc__.split("\n")[0]
     )
     ap.add_argument("run_dir")
+    ap.add_argument(
+        "--engine",
+        choices=ENGINES,
+        default=None,
+        help="the physics engine to judge the policy in (default: the one it was trained in)",
+    )
     ap.add_argument("--episodes", type=int, default=None)
     ap.add_argument("--checkpoint", default=None, help="default: RUN_DIR/checkpoints/last.npz")
     ap.add_argument("--out", default=None, help="where eval.json and the PNGs go (default RUN_DIR)")
@@ -61,18 +75,27 @@ def main(argv=None) -> int:
         if args.episodes is not None and args.episodes < 1:
             raise vcfg.ConfigError(f"--episodes must be >= 1, got {args.episodes}")
         run = runner.restore(args.run_dir, args.checkpoint)
+        trained = run.config
+        engine = args.engine or trained.env.engine
+        cfg = vcfg.with_values(trained, {"env.engine": engine})
     except (vcfg.ConfigError, ckpt.CheckpointError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    cfg = run.config
     spec, hyper = cfg.spec(), cfg.hyper()
     progs = runner.programs(spec)
     _, k_eval = runner.run_keys(cfg.train.seed)
     out = Path(args.out) if args.out else Path(args.run_dir)
     out.mkdir(parents=True, exist_ok=True)
     episodes = args.episodes or cfg.train.eval_episodes
-    sums = runner.evaluate(progs, run.actor, hyper, k_eval, episodes)
-    result = runner.eval_report(sums, cfg.env.mass_range)
+    sums, ends = runner.episodes(progs, run.actor, hyper, k_eval, episodes)
+    result = runner.eval_report(sums, cfg.env)
+    result["trained_engine"] = trained.env.engine
+    if engine != trained.env.engine:
+        own = runner.programs(trained.spec())
+        _, own_ends = runner.episodes(own, run.actor, trained.hyper(), k_eval, episodes)
+        both = runner.side_by_side({trained.env.engine: own_ends, engine: ends})
+        (out / "sim_to_sim.json").write_text(json.dumps(both, indent=2) + "\n")
+        print(runner.side_by_side_table(both))
     if cfg.train.baselines if args.baselines is None else args.baselines:
         result["baselines"] = runner.baselines(
             progs, run.actor, hyper, k_eval, episodes, cfg.train.baseline_grid
@@ -104,7 +127,8 @@ def main(argv=None) -> int:
         )
     print(
         f"success {result['success_rate']:.3f} (held {result['held_rate']:.3f}) over "
-        f"{result['episodes']} episodes; wrote {out / 'eval.json'}, {', '.join(written)}"
+        f"{result['episodes']} episodes on {engine}; wrote {out / 'eval.json'}, "
+        f"{', '.join(written)}"
     )
     return 0
 

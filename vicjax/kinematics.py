@@ -21,7 +21,8 @@ TOOL_LENGTH = 0.15
 Q_HOME = (0.0, -math.pi / 2, math.pi / 2, -math.pi / 2, -math.pi / 2, math.pi / 2)
 
 
-def _dh(theta, a, d, alpha):
+def dh_transform(theta, a, d, alpha):
+    """The standard-DH link transform Rz(theta) Tz(d) Tx(a) Rx(alpha) (4, 4)."""
     ct, st = jnp.cos(theta), jnp.sin(theta)
     ca, sa = math.cos(alpha), math.sin(alpha)
     zero, one = jnp.zeros_like(theta), jnp.ones_like(theta)
@@ -40,7 +41,7 @@ def flange_pose(q):
     # base_link is UR's DH base frame rotated by pi about z.
     t = jnp.diag(jnp.array([-1.0, -1.0, 1.0, 1.0], dtype=q.dtype))
     for i in range(6):
-        t = t @ _dh(q[i], UR5_A[i], UR5_D[i], UR5_ALPHA[i])
+        t = t @ dh_transform(q[i], UR5_A[i], UR5_D[i], UR5_ALPHA[i])
     return t
 
 
@@ -84,7 +85,7 @@ def tcp_kinematics(q, tool_length: float = TOOL_LENGTH):
     for i in range(6):
         axes.append(t[:3, 2])
         origins.append(t[:3, 3])
-        t = t @ _dh(q[i], UR5_A[i], UR5_D[i], UR5_ALPHA[i])
+        t = t @ dh_transform(q[i], UR5_A[i], UR5_D[i], UR5_ALPHA[i])
     r = t[:3, :3]
     p = t[:3, 3] + tool_length * r[:, 2]
     z = jnp.stack(axes)

@@ -1,9 +1,10 @@
-"""The UR5 lift scene in MJX: loading, name resolution, per-environment cube mass, and the
-arm quantities the control law needs (TCP pose, 6x6 Jacobian, J-dot qdot, M, b and g).
+"""The UR5 lift scene: loading the host model for an interface, and name resolution.
 
-Owns every contact with MuJoCo's names and indices: the scene is loaded once, names are
-resolved to index arrays once, and the rest of vicjax works with those arrays. `vicjax.env`
-is the only caller that turns this module's outputs into control-law inputs.
+Owns every contact with MuJoCo's names and indices: the scene is loaded once (as a host
+`MjModel`, with the interface's actuators and servos set up), names are resolved to index
+arrays once, and the rest of vicjax works with those arrays. The physics engines
+(`vicjax.env.engine_mjx`, `vicjax.env.engine_mujoco`) build their worlds from the model this
+module loads; the law's inputs come from `vicjax.arm_model`, not from here.
 """
 
 from __future__ import annotations
@@ -11,14 +12,11 @@ from __future__ import annotations
 import dataclasses
 import os
 from pathlib import Path
-from typing import NamedTuple
 
-import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from vicjax._mjx import jac_dot, mjx
 from vicjax.kinematics import tcp_pose
 
 INTERFACES = ("admittance", "torque")
@@ -40,10 +38,9 @@ def assets_dir() -> Path:
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Robot:
-    """A loaded scene: the host MjModel, its MJX model and the resolved index arrays."""
+    """A loaded scene: the host MjModel and the resolved index arrays."""
 
     mj_model: mujoco.MjModel
-    model: mjx.Model
     interface: str
     arm_qpos: np.ndarray  # (6,) qpos addresses of the arm joints
     arm_dof: np.ndarray  # (6,) dof addresses of the arm joints
@@ -67,20 +64,6 @@ class Robot:
     @property
     def timestep(self) -> float:
         return float(self.mj_model.opt.timestep)
-
-
-class ArmState(NamedTuple):
-    """What the control law reads from one environment's MJX data (world frame, SI units)."""
-
-    q: jax.Array  # (6,)
-    qdot: jax.Array  # (6,)
-    pos: jax.Array  # (3,) TCP position
-    rot: jax.Array  # (3, 3) TCP orientation
-    jac: jax.Array  # (6, 6) [J_v; J_w] of the TCP over the arm joints
-    jdot_qdot: jax.Array  # (6,)
-    mass: jax.Array  # (6, 6) joint-space inertia M (armature included)
-    bias: jax.Array  # (6,) b = C qdot + g
-    grav: jax.Array  # (6,) g
 
 
 def _id(m: mujoco.MjModel, kind: mujoco.mjtObj, name: str) -> int:
@@ -140,7 +123,6 @@ def load(
     cube_geom = _id(m, mujoco.mjtObj.mjOBJ_GEOM, "cube")
     return Robot(
         mj_model=m,
-        model=mjx.put_model(m),
         interface=interface,
         arm_qpos=np.array([m.jnt_qposadr[j] for j in jnt]),
         arm_dof=np.array([m.jnt_dofadr[j] for j in jnt]),
@@ -190,108 +172,6 @@ def check_cube_mass(mass, num_envs: int | None = None) -> np.ndarray:
             f"cube mass must lie in (0, {MAX_CUBE_MASS:g}] kg, got {arr.min():.4g}..{arr.max():.4g}"
         )
     return arr
-
-
-def with_cube_mass(robot: Robot, model: mjx.Model, mass) -> mjx.Model:
-    """The model with the cube's mass set to `mass` (a scalar, may be traced).
-
-    The cube keeps its shape, so its inertia scales with m and body_invweight0 (used by the
-    contact solver's impedance) with 1/m; the three stay consistent with each other.
-
-    MJX only: C MuJoCo builds the mass matrix of a free body with diagonal inertia (the cube is
-    `body_simple`) from dof_M0, fixed at compile time, so the same three writes on a host
-    MjModel give a cube that weighs m g but keeps the scene's 1 kg inertia, and a 4 kg lift
-    explodes. On a host model, call mujoco.mj_setConst after the writes, or compile the mass
-    into the spec (tests/test_grasp_c_mujoco.py does).
-    """
-    b = robot.cube_body
-    scale = mass / robot.ref_cube_mass
-    ref = robot.mj_model
-    return model.replace(
-        body_mass=model.body_mass.at[b].set(mass),
-        body_inertia=model.body_inertia.at[b].set(jnp.asarray(ref.body_inertia[b]) * scale),
-        body_invweight0=model.body_invweight0.at[b].set(
-            jnp.asarray(ref.body_invweight0[b]) / scale
-        ),
-    )
-
-
-MASS_FIELDS = ("body_mass", "body_inertia", "body_invweight0")
-
-
-def batched_cube_mass(robot: Robot, mass, num_envs: int | None = None):
-    """(model, in_axes): a model whose cube-mass fields carry a leading batch axis, one entry per
-    environment, and the `in_axes` to `jax.vmap` a function over it. Masses are validated."""
-    masses = check_cube_mass(mass, num_envs)
-    if masses.ndim != 1:
-        raise ValueError(f"batched_cube_mass needs one mass per environment, got {masses.shape}")
-    masses = jnp.asarray(masses, dtype=robot.model.body_mass.dtype)
-    per_env = jax.vmap(lambda mm: with_cube_mass(robot, robot.model, mm))(masses)
-    base = robot.model
-    model = base.replace(**{f: getattr(per_env, f) for f in MASS_FIELDS})
-    axes = jax.tree.map(lambda _: None, base)
-    axes = axes.replace(**{f: 0 for f in MASS_FIELDS})
-    return model, axes
-
-
-def refresh_arm(m: mjx.Model, d: mjx.Data) -> mjx.Data:
-    """Just the stages `arm_state` reads, for the current qpos and qvel: kinematics, centres of
-    mass, the composite inertia M, body velocities and the bias (RNE). No collision or
-    constraint work, which a full forward pass would add."""
-    d = mjx.kinematics(m, d)
-    d = mjx.com_pos(m, d)
-    d = mjx.crb(m, d)
-    d = mjx.com_vel(m, d)
-    return mjx.rne(m, d)
-
-
-def arm_state(robot: Robot, m: mjx.Model, d: mjx.Data) -> ArmState:
-    """Reads the law's inputs from data whose smooth stages are current (after `refresh_arm`,
-    `mjx.forward`, or `mjx.fwd_position` then `mjx.fwd_velocity`)."""
-    dof = robot.arm_dof
-    pos = d.site_xpos[robot.tcp_site]
-    rot = d.site_xmat[robot.tcp_site].reshape(3, 3)
-    jacp, jacr = mjx.jac(m, d, pos, robot.tcp_body)
-    jac = jnp.concatenate([jacp[dof].T, jacr[dof].T], axis=0)
-    jdp, jdr = jac_dot(m, d, pos, robot.tcp_body)
-    qdot = d.qvel[dof]
-    jdot_qdot = jnp.concatenate([jdp[dof].T @ qdot, jdr[dof].T @ qdot])
-    mass = mjx.full_m(m, d)[jnp.ix_(dof, dof)]
-    grav = gravity_torque(m, d)[dof]
-    return ArmState(
-        q=d.qpos[robot.arm_qpos],
-        qdot=qdot,
-        pos=pos,
-        rot=rot,
-        jac=jac,
-        jdot_qdot=jdot_qdot,
-        mass=mass,
-        bias=d.qfrc_bias[dof],
-        grav=grav,
-    )
-
-
-def gravity_torque(m: mjx.Model, d: mjx.Data) -> jax.Array:
-    """g(q) for every dof: the bias force recomputed with all velocities zero (RNE reads qvel
-    and cvel), so the Coriolis part of qfrc_bias drops out. Needs current kinematics."""
-    still = d.replace(qvel=jnp.zeros_like(d.qvel), cvel=jnp.zeros_like(d.cvel))
-    return mjx.rne(m, still).qfrc_bias
-
-
-def controlled_step(m: mjx.Model, d: mjx.Data, control) -> mjx.Data:
-    """One physics step whose ctrl is `control(d)`, computed from this step's own kinematics.
-
-    The same pipeline as `mjx.step` (position, velocity, actuation, acceleration, constraint
-    solve, implicit-in-velocity integration), with the controller between the velocity and
-    actuation stages, so a torque law sees fresh M, J and bias at no extra forward pass.
-    """
-    d = mjx.fwd_position(m, d)
-    d = mjx.fwd_velocity(m, d)
-    d = d.replace(ctrl=control(d))
-    d = mjx.fwd_actuation(m, d)
-    d = mjx.fwd_acceleration(m, d)
-    d = mjx.solve(m, d)
-    return mjx.implicit(m, d)
 
 
 def grasp_qpos(robot: Robot, q_arm, squeeze: float = 5e-4):

@@ -36,6 +36,7 @@ from vicjax.trainer import (
     TrainSpec,
     TrainState,
     make_trainer,
+    mass_bins,
 )
 
 METRIC_COLUMNS = (
@@ -119,18 +120,20 @@ def chunk_row(stats: ChunkStats, *, chunk: int, iteration: int, spec: TrainSpec,
     return row
 
 
-def eval_report(sums: EpisodeSums, mass_range) -> dict:
-    """The `eval.json` fields of an evaluation: the thesis's success (within the radius at
-    some step) and the stricter held success, overall and by the mass bins that overlap the
-    run's mass range; overshoot, settling, final distance, reward, dropped and diverged."""
+def eval_report(sums: EpisodeSums, env) -> dict:
+    """The `eval.json` fields of an evaluation under the config's [env] section `env`: the
+    physics engine, the thesis's success (within the radius at some step) and the stricter held
+    success, overall and by the mass bins that overlap the run's mass range; overshoot,
+    settling, final distance, reward, dropped and diverged."""
     s = summarise(sums)
-    lo, hi = mass_range
+    lo, hi = env.mass_range
     bins = [
         name
         for name, (blo, bhi) in zip(BIN_NAMES, MASS_BINS, strict=True)
         if lo <= bhi and hi >= blo and math.isfinite(s[f"success_{name}"])
     ]
     return {
+        "engine": env.engine,
         "episodes": int(s["episodes"]),
         "success_rate": s["success_rate"],
         "success_by_mass": {name: s[f"success_{name}"] for name in bins},
@@ -377,6 +380,87 @@ def baselines(progs: Programs, actor, hyper: Hyper, key, n: int, grid: int) -> d
         "exploring": rates(exploring),
         "greedy_minus_exploring": {k: _paired_gain(learned[k], exploring[k]) for k in learned},
     }
+
+
+SIDE_BY_SIDE = ("success", "held", "final_distance_m", "dist_x", "dist_y", "dist_z", "reward")
+
+
+def _episode_table(end) -> dict[str, np.ndarray]:
+    """Per-episode values of SIDE_BY_SIDE and the mass (one evaluation, episodes on axis 0)."""
+    dist = np.asarray(end.dist, np.float64)
+    return {
+        **_outcomes(end),
+        "final_distance_m": np.linalg.norm(dist, axis=-1),
+        "dist_x": dist[..., 0],
+        "dist_y": dist[..., 1],
+        "dist_z": dist[..., 2],
+        "mass": np.asarray(end.mass, np.float64),
+    }
+
+
+def side_by_side(ends: dict) -> dict:
+    """One policy's evaluations on the same episodes under several settings (e.g. two physics
+    engines), `ends` = {name: each episode's end metrics} with the reference first: for each,
+    success, held success, final distance and its per-axis errors and return, overall and per
+    mass bin; for each other, its paired per-episode difference from the reference (mean and
+    95% CI), overall and per mass bin. ValueError when the episodes' masses differ (they are not
+    the same episodes)."""
+    names = list(ends)
+    rows = {n: _episode_table(e) for n, e in ends.items()}
+    mass = rows[names[0]]["mass"]
+    for n in names[1:]:
+        if not np.array_equal(rows[n]["mass"], mass):
+            raise ValueError(f"{n!r} was not evaluated on {names[0]!r}'s episodes (masses differ)")
+    bins = np.asarray(mass_bins(mass))
+    used = [(b, name) for b, name in enumerate(BIN_NAMES) if bins[:, b].any()]
+
+    def means(r, sel):
+        return {k: float(r[k][sel].mean()) for k in SIDE_BY_SIDE}
+
+    def diffs(r, ref, sel):
+        return {k: _paired_gain(r[k][sel], ref[k][sel]) for k in SIDE_BY_SIDE}
+
+    every = np.ones(mass.shape, bool)
+    out = {"episodes": int(mass.shape[0]), "reference": names[0], "settings": {}}
+    for n in names:
+        r = rows[n]
+        entry = {**means(r, every), "by_mass": {b: means(r, bins[:, i]) for i, b in used}}
+        if n != names[0]:
+            ref = rows[names[0]]
+            entry["minus_reference"] = {
+                **diffs(r, ref, every),
+                "by_mass": {b: diffs(r, ref, bins[:, i]) for i, b in used},
+            }
+        out["settings"][n] = entry
+    return out
+
+
+def side_by_side_table(result: dict) -> str:
+    """`side_by_side`'s result as a Markdown table: a row per setting and mass bin."""
+    head = "| setting | masses | success | held | final dist (mm) | x / y / z error (mm) |"
+    lines = [head, "|---|---|---|---|---|---|"]
+    for n, e in result["settings"].items():
+        for label, v in [("all", e), *e["by_mass"].items()]:
+            mm = [1e3 * v[k] for k in ("dist_x", "dist_y", "dist_z")]
+            lines.append(
+                f"| {n} | {label} | {v['success']:.3f} | {v['held']:.3f} | "
+                f"{1e3 * v['final_distance_m']:.1f} | {mm[0]:.1f} / {mm[1]:.1f} / {mm[2]:.1f} |"
+            )
+    for n, e in result["settings"].items():
+        d = e.get("minus_reference")
+        if d is None:
+            continue
+        for label, v in [("all", d), *d["by_mass"].items()]:
+            parts = []
+            for k, scale, unit in (
+                ("success", 1, ""),
+                ("held", 1, ""),
+                ("final_distance_m", 1e3, " mm"),
+            ):
+                lo, hi = (scale * x for x in (v[k]["ci95"][0], v[k]["ci95"][1]))
+                parts.append(f"{k} {scale * v[k]['mean']:+.3f}{unit} [{lo:+.3f}, {hi:+.3f}]")
+            lines.append(f"{n} - {result['reference']} ({label}): " + "; ".join(parts))
+    return "\n".join(lines)
 
 
 def _lexi_greater(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -155,7 +155,7 @@ def run(cfg: vcfg.Config, out: Path, resume: bool, quiet: bool = False) -> dict:
 
     t_eval = time.perf_counter()
     sums = runner.evaluate(progs, ts.td3.actor, hyper, k_eval, cfg.train.eval_episodes)
-    result = runner.eval_report(sums, cfg.env.mass_range)
+    result = runner.eval_report(sums, cfg.env)
     if cfg.train.baselines:
         result["baselines"] = runner.baselines(
             progs, ts.td3.actor, hyper, k_eval, cfg.train.eval_episodes, cfg.train.baseline_grid

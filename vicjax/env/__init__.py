@@ -1,0 +1,104 @@
+"""The UR5 approach / lift / precision-lift environment (SPEC section 3), one package:
+
+- `types`: `EnvConfig` (static), `EnvParams` (traced), `EnvState`, `StepMetrics`, `Frame`, and
+  the checks that tie fields together;
+- `ur5`: `UR5Env`, the single-environment core (reset, control step, observation, reward,
+  termination);
+- `tasks`: what an episode is (approach, lift, precision lift) and the rewards;
+- `interfaces`: how the law reaches the arm (the two admittance laws through the servos, the
+  torque law);
+- `engines`: the world's state (`Physics`) and the engines by name (`env.engine`);
+- `engine_mjx`: MJX, every world inside the jitted program (the GPU engine);
+- `engine_mujoco`: C MuJoCo on the CPU's threads, called from inside the jitted program;
+- `batched`: `Environment`, the batched wrapper with the time limit and automatic resets.
+
+Everything a user or another module needs is importable from here (`from vicjax import env`).
+"""
+
+from vicjax import kinematics
+from vicjax.env.batched import Environment
+from vicjax.env.engines import ENGINES, Physics
+from vicjax.env.interfaces import (
+    AdmittanceInterface,
+    ThesisCodeAdmittance,
+    TorqueInterface,
+    make_interface,
+)
+from vicjax.env.tasks import (
+    CUBE_SPAWN_HIGH,
+    CUBE_SPAWN_LOW,
+    LIFT_HEIGHT,
+    THESIS_LIFT_GOAL_XY,
+    UPPER_HIGH,
+    UPPER_LOW,
+    ApproachTask,
+    LiftTask,
+    PrecisionLiftTask,
+    Start,
+    make_task,
+    precision_reward,
+    thesis_reward,
+)
+from vicjax.env.types import (
+    GOAL_MODES,
+    LAWS,
+    MASS_LIMIT,
+    MAX_JOINT_SPEED,
+    OBS_MODES,
+    SERVOS,
+    TASK_KINDS,
+    TASKS,
+    WORKSPACE_HIGH,
+    WORKSPACE_LOW,
+    EnvConfig,
+    EnvParams,
+    EnvState,
+    Frame,
+    StepMetrics,
+    check_config,
+    check_mass_range,
+)
+from vicjax.env.ur5 import UR5Env, float_dtype
+
+__all__ = [
+    "CUBE_SPAWN_HIGH",
+    "CUBE_SPAWN_LOW",
+    "ENGINES",
+    "GOAL_MODES",
+    "LAWS",
+    "LIFT_HEIGHT",
+    "MASS_LIMIT",
+    "MAX_JOINT_SPEED",
+    "OBS_MODES",
+    "SERVOS",
+    "TASKS",
+    "TASK_KINDS",
+    "THESIS_LIFT_GOAL_XY",
+    "UPPER_HIGH",
+    "UPPER_LOW",
+    "WORKSPACE_HIGH",
+    "WORKSPACE_LOW",
+    "AdmittanceInterface",
+    "ApproachTask",
+    "EnvConfig",
+    "EnvParams",
+    "EnvState",
+    "Environment",
+    "Frame",
+    "LiftTask",
+    "Physics",
+    "PrecisionLiftTask",
+    "Start",
+    "StepMetrics",
+    "ThesisCodeAdmittance",
+    "TorqueInterface",
+    "UR5Env",
+    "check_config",
+    "check_mass_range",
+    "float_dtype",
+    "kinematics",
+    "make_interface",
+    "make_task",
+    "precision_reward",
+    "thesis_reward",
+]

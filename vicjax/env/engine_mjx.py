@@ -1,0 +1,106 @@
+"""The MJX engine (`env.engine = "mjx"`, SPEC section 6): every world steps inside the jitted
+program, on whatever device it runs (the GPU engine).
+
+Owns the MJX model of the scene, the cube's mass per world (`with_cube_mass`: body_mass,
+body_inertia and body_invweight0 kept consistent, traced, so a vmapped batch has a mass per
+world at no cost) and the physics steps. Also MJX's own arm quantities (`mjx_arm_state`: M from
+full_m, b from qfrc_bias, the TCP Jacobian and J-dot qdot), which the law never reads: they are
+the oracle the tests hold the law's model of the arm (`vicjax.arm_model`) to.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+
+from vicjax._mjx import jac_dot, mjx
+from vicjax.arm_model import ArmState
+from vicjax.env.engines import Physics
+from vicjax.robot import Robot
+
+
+def with_cube_mass(robot: Robot, model: mjx.Model, mass) -> mjx.Model:
+    """The model with the cube's mass set to `mass` (a scalar, may be traced).
+
+    The cube keeps its shape, so its inertia scales with m and body_invweight0 (used by the
+    contact solver's impedance) with 1/m; the three stay consistent with each other. (C MuJoCo
+    needs mj_setConst after such writes: `engine_mujoco` does it.)"""
+    b = robot.cube_body
+    scale = mass / robot.ref_cube_mass
+    ref = robot.mj_model
+    return model.replace(
+        body_mass=model.body_mass.at[b].set(mass),
+        body_inertia=model.body_inertia.at[b].set(jnp.asarray(ref.body_inertia[b]) * scale),
+        body_invweight0=model.body_invweight0.at[b].set(
+            jnp.asarray(ref.body_invweight0[b]) / scale
+        ),
+    )
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class MjxEngine:
+    """MJX's `step` for one world; the environment vmaps it."""
+
+    robot: Robot
+    model: mjx.Model
+    name: str = "mjx"
+
+    @classmethod
+    def create(cls, robot: Robot) -> MjxEngine:
+        return cls(robot=robot, model=mjx.put_model(robot.mj_model))
+
+    def world(self, mass, phys: Physics) -> tuple[mjx.Model, mjx.Data]:
+        """The world's model (its cube's mass) and its data at `phys`. Nothing else of a data
+        outlives a control step: with the warm start disabled every step starts its solve
+        from the unconstrained acceleration, so qpos, qvel and ctrl determine the rest."""
+        m = with_cube_mass(self.robot, self.model, mass)
+        d = mjx.make_data(m).replace(qpos=phys.qpos, qvel=phys.qvel, ctrl=phys.ctrl)
+        return m, d
+
+    def run(self, mass, phys: Physics, ctrl) -> Physics:
+        m, d = self.world(mass, phys)
+
+        def body(d, c):
+            return mjx.step(m, d.replace(ctrl=c)), None
+
+        d, _ = jax.lax.scan(body, d, ctrl)
+        return Physics(d.qpos, d.qvel, d.ctrl)
+
+    def run_closed(self, mass, phys: Physics, steps: int, control) -> Physics:
+        m, d = self.world(mass, phys)
+
+        def body(_, d):
+            u = control(Physics(d.qpos, d.qvel, d.ctrl))
+            return mjx.step(m, d.replace(ctrl=u))
+
+        d = jax.lax.fori_loop(0, steps, body, d)
+        return Physics(d.qpos, d.qvel, d.ctrl)
+
+
+# ---- MJX's own arm quantities: the test oracle of vicjax.arm_model --------------------------
+def mjx_arm_state(robot: Robot, m: mjx.Model, d: mjx.Data) -> ArmState:
+    """What MJX computes for the arm, from data whose smooth stages are current (after
+    `mjx.forward`): the TCP site's pose, its Jacobian and J-dot qdot over the arm's dofs, the
+    arm block of full_m, qfrc_bias and g (qfrc_bias at zero velocity)."""
+    dof = robot.arm_dof
+    pos = d.site_xpos[robot.tcp_site]
+    rot = d.site_xmat[robot.tcp_site].reshape(3, 3)
+    jacp, jacr = mjx.jac(m, d, pos, robot.tcp_body)
+    jac = jnp.concatenate([jacp[dof].T, jacr[dof].T], axis=0)
+    jdp, jdr = jac_dot(m, d, pos, robot.tcp_body)
+    qdot = d.qvel[dof]
+    jdot_qdot = jnp.concatenate([jdp[dof].T @ qdot, jdr[dof].T @ qdot])
+    still = d.replace(qvel=jnp.zeros_like(d.qvel), cvel=jnp.zeros_like(d.cvel))
+    return ArmState(
+        q=d.qpos[robot.arm_qpos],
+        qdot=qdot,
+        pos=pos,
+        rot=rot,
+        jac=jac,
+        jdot_qdot=jdot_qdot,
+        mass=mjx.full_m(m, d)[jnp.ix_(dof, dof)],
+        bias=d.qfrc_bias[dof],
+        grav=mjx.rne(m, still).qfrc_bias[dof],
+    )

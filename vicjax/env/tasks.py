@@ -1,0 +1,152 @@
+"""The tasks: what an episode of the UR5 environment is (SPEC section 3).
+
+Owns how an episode starts (the cube's spawn box, the start pose, the goal), when the cube
+counts as dropped, what the arm carries, and the rewards: the thesis's (`thesis_reward`,
+thesis 3.3 / 4.2) and the precision lift's (`precision_reward`, three named terms). A task is a
+small strategy object chosen once, when the environment is created (`make_task`); the
+environment's step never tests its name.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import TYPE_CHECKING, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from vicjax import dynamics as dyn
+from vicjax import kinematics
+from vicjax.env.engines import Physics
+from vicjax.env.types import EnvConfig, EnvParams
+
+if TYPE_CHECKING:
+    from vicjax.env.ur5 import UR5Env
+
+CUBE_SPAWN_LOW = (0.35, -0.15)
+CUBE_SPAWN_HIGH = (0.60, 0.15)
+THESIS_LIFT_GOAL_XY = (0.45, 0.11)
+LIFT_HEIGHT = 0.22  # m above the grasp point (thesis)
+# Approach start poses and random lift goals: the upper part of the workspace.
+UPPER_LOW = (0.35, -0.15, 0.20)
+UPPER_HIGH = (0.60, 0.15, 0.40)
+
+
+def uniform(key, lo, hi, dtype):
+    """A point drawn uniformly from the box [lo, hi]."""
+    return jax.random.uniform(
+        key, (len(lo),), dtype, minval=jnp.asarray(lo, dtype), maxval=jnp.asarray(hi, dtype)
+    )
+
+
+class Start(NamedTuple):
+    qpos: jax.Array
+    q_arm: jax.Array  # (6,) the arm's joint angles in qpos
+    goal: jax.Array  # (3,)
+    finger_ctrl: jax.Array  # the finger servos' target (0: closed, squeezing)
+    grasp_z: jax.Array  # m, the TCP's height at the grasp (EnvState.grasp_z)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class LiftTask:
+    """The cube starts grasped on the table; the goal is above it (thesis-fixed or random)."""
+
+    goal_mode: str
+
+    def start(self, env: UR5Env, keys, cube, dtype) -> Start:
+        q, qpos = env._grasped(cube)
+        # the grasp reached by IK, not the sampled point, is where the cube really sits
+        cube = qpos[env.robot.cube_qpos[:3]]
+        if self.goal_mode == "thesis":
+            goal = jnp.array([*THESIS_LIFT_GOAL_XY, 0.0], dtype).at[2].set(cube[2] + LIFT_HEIGHT)
+        else:
+            goal = uniform(keys.goal, UPPER_LOW, UPPER_HIGH, dtype)
+        return Start(qpos, q, goal, jnp.zeros((), dtype), cube[2])
+
+    def dropped(self, env: UR5Env, d: Physics, tcp, params: EnvParams):
+        off = jnp.linalg.norm(d.qpos[env.robot.cube_qpos[:3]] - tcp)
+        return ~(off <= params.drop_dist)
+
+    @staticmethod
+    def payload(mass):
+        return mass  # the arm carries the cube
+
+    @staticmethod
+    def reward(diff, arrived, near, stiffness, params: EnvParams):
+        return thesis_reward(diff, arrived, params)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class PrecisionLiftTask(LiftTask):
+    """The precision lift: the thesis's lift start and goal, but the episode runs to its time
+    limit (env.end_on_success = false, checked by the config) and its reward is
+    `precision_reward`: distance, a bonus for every step held within success_dist, and a cost
+    on the stiffness used. Its success is the "held" one (StepMetrics.held)."""
+
+    @staticmethod
+    def reward(diff, arrived, near, stiffness, params: EnvParams):
+        return precision_reward(diff, near, stiffness, params)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class ApproachTask:
+    """The open gripper starts above the table; the goal is the cube's grasp point."""
+
+    def start(self, env: UR5Env, keys, cube, dtype) -> Start:
+        r = env.robot
+        start = uniform(keys.start, UPPER_LOW, UPPER_HIGH, dtype)
+        q_home = jnp.asarray(kinematics.Q_HOME, dtype)
+        q = dyn.ik_dls(
+            kinematics.tcp_kinematics, q_home, start, env.grasp_rotation(dtype),
+            env.cfg.reset_ik_iters,
+        )  # fmt: skip
+        qpos = jnp.asarray(r.mj_model.qpos0, dtype).at[r.arm_qpos].set(q)
+        qpos = qpos.at[r.finger_qpos].set(r.finger_open)
+        qpos = qpos.at[r.cube_qpos].set(jnp.concatenate([cube, jnp.array([1.0, 0, 0, 0], dtype)]))
+        return Start(qpos, q, cube, jnp.asarray(r.finger_open, dtype), cube[2])
+
+    def dropped(self, env: UR5Env, d: Physics, tcp, params: EnvParams):
+        return jnp.zeros((), bool)
+
+    @staticmethod
+    def payload(mass):
+        return jnp.zeros_like(mass)  # the open gripper carries nothing
+
+    @staticmethod
+    def reward(diff, arrived, near, stiffness, params: EnvParams):
+        return thesis_reward(diff, arrived, params)
+
+
+def thesis_reward(diff, success, params: EnvParams):
+    """Thesis section 3.3 / 4.2: -100 |x_d - p| every step; on success (the first arrival
+    within success_dist) +2000, and +200 for each of x and y within the axis tolerance.
+    diff = x_d - p (3,)."""
+    bonus = (
+        params.success_bonus
+        + params.axis_bonus * (jnp.abs(diff[0]) < params.axis_tol)
+        + params.axis_bonus * (jnp.abs(diff[1]) < params.axis_tol)
+    )
+    return -params.dist_scale * jnp.linalg.norm(diff) + jnp.where(success, bonus, 0.0)
+
+
+def precision_reward(diff, near, stiffness, params: EnvParams):
+    """The precision lift's reward per step (env.task = "precision"), three named terms:
+    distance -dist_scale |x_d - p| (the thesis's), hold +hold_bonus while within success_dist,
+    and stiffness -stiffness_cost mean(|k_x|, |k_y|, |k_z|) / (1 kN/m): compliance is paid for, as
+    in variable-impedance learning since Buchli et al. (2011), so the cheapest stiffness that
+    holds the cube (about m g / success_dist in z under the torque interface) depends on the
+    mass. diff = x_d - p (3,), stiffness (3,) N/m."""
+    return (
+        -params.dist_scale * jnp.linalg.norm(diff)
+        + params.hold_bonus * near
+        - params.stiffness_cost * jnp.mean(jnp.abs(stiffness)) / 1000.0
+    )
+
+
+def make_task(cfg: EnvConfig) -> LiftTask | PrecisionLiftTask | ApproachTask:
+    """The task `cfg` asks for (its fields already checked by `check_config`)."""
+    if cfg.phase == "approach":
+        return ApproachTask()
+    if cfg.task == "precision":
+        return PrecisionLiftTask(cfg.goal)
+    return LiftTask(cfg.goal)

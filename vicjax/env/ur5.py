@@ -1,0 +1,300 @@
+"""The UR5 pick environment (SPEC section 3): the single-environment core, gymnax-style.
+
+Owns `UR5Env`: episode sampling (cube mass, cube position, start pose and goal, through the
+task), the control step (the interface runs the law and the engine steps the physics), and
+what follows it: observations, reward, success / dropped / diverged termination and the
+per-step metrics. `reset_env(key, params)` and `step_env(state, action, params)` act on ONE
+environment and are pure and jittable; `step_env` is the transition alone (no time limit, no
+reset), so a library that owns those (Brax's wrappers) can wrap it. The batched `reset` /
+`step` / `transition` come from `vicjax.env.batched.Environment`.
+
+Three strategy objects are chosen once, when the environment is created, and `UR5Env` never
+tests their names: the task (`vicjax.env.tasks`: approach, lift, precision lift), the
+interface (`vicjax.env.interfaces`: the thesis text's or code's admittance law through the
+joint servos, or the torque law) and the physics engine (`vicjax.env.engines`: MJX or C
+MuJoCo). The law's inputs come from the law's own model of the arm (`vicjax.arm_model`), and
+observations, reward and termination from the law's DH kinematics of qpos, so nothing here
+reads an engine's internals: this module is where the world's state becomes the law's inputs.
+
+Timing of a control step (admittance interfaces): the law runs on the state read at the start
+of the step; the servos' joint target then moves linearly from the measured q to the IK
+solution q_c over the move time `control_dt` (the law's dt, the code's trajectory duration t),
+and is held at q_c for `settle_dt` more, so the control period is control_dt + settle_dt
+(`EnvConfig.period`); both are whole physics steps. SPEC 2b: the code published a trajectory
+lasting t and slept 0.5 s from that moment before it read the next state, so its arm had
+settled; by its listing that is settle = 0.5 s - t (0.3 s lift, 0 approach), which is what
+experiments/thesis_code uses. The torque interface has no servo to settle: its period is
+control_dt.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from vicjax import arm_model, kinematics, robot
+from vicjax import dynamics as dyn
+from vicjax.env import engines
+from vicjax.env.batched import Environment
+from vicjax.env.engines import Physics
+from vicjax.env.interfaces import (
+    AdmittanceInterface,
+    ThesisCodeAdmittance,
+    TorqueInterface,
+    make_interface,
+)
+from vicjax.env.tasks import (
+    CUBE_SPAWN_HIGH,
+    CUBE_SPAWN_LOW,
+    ApproachTask,
+    LiftTask,
+    PrecisionLiftTask,
+    make_task,
+    uniform,
+)
+from vicjax.env.types import (
+    MAX_JOINT_SPEED,
+    WORKSPACE_HIGH,
+    WORKSPACE_LOW,
+    EnvConfig,
+    EnvParams,
+    EnvState,
+    Frame,
+    StepMetrics,
+    check_config,
+)
+
+
+class _Keys(NamedTuple):
+    mass: jax.Array
+    cube: jax.Array
+    start: jax.Array
+    goal: jax.Array
+    next: jax.Array
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class UR5Env(Environment):
+    """The UR5 approach / lift environment for one static configuration."""
+
+    cfg: EnvConfig
+    robot: robot.Robot
+    task: LiftTask | PrecisionLiftTask | ApproachTask
+    interface: AdmittanceInterface | ThesisCodeAdmittance | TorqueInterface
+    engine: Any  # an engine of vicjax.env.engines (MjxEngine, MujocoEngine)
+
+    @classmethod
+    def create(cls, cfg: EnvConfig) -> UR5Env:
+        check_config(cfg)
+        rob = robot.load(cfg.interface, timestep=cfg.physics_dt, servo=cfg.servo)
+        return cls(
+            cfg=cfg,
+            robot=rob,
+            task=make_task(cfg),
+            interface=make_interface(cfg),
+            engine=engines.make(cfg.engine, rob),
+        )
+
+    # ---- the single-environment core ------------------------------------------------------
+    def reset_env(self, key: jax.Array, params: EnvParams) -> EnvState:
+        r = self.robot
+        dtype = float_dtype()
+        keys = _Keys(*jax.random.split(key, 5))
+        mass = jax.random.uniform(
+            keys.mass, (), dtype, minval=params.mass_low, maxval=params.mass_high
+        )
+        cube_xy = uniform(keys.cube, CUBE_SPAWN_LOW, CUBE_SPAWN_HIGH, dtype)
+        cube = jnp.concatenate([cube_xy, jnp.full((1,), r.cube_half, dtype)])
+        st = self.task.start(self, keys, cube, dtype)
+        ctrl = jnp.zeros((r.mj_model.nu,), dtype).at[r.finger_act].set(st.finger_ctrl)
+        ctrl = ctrl.at[r.arm_act].set(self.interface.arm_ctrl(st.q_arm))
+        d = Physics(qpos=st.qpos, qvel=jnp.zeros((r.mj_model.nv,), dtype), ctrl=ctrl)
+        zeros3 = jnp.zeros((3,), dtype)
+        t0 = jnp.zeros((), jnp.int32)
+        obs = self.observe(d, st.goal, zeros3, t0)
+        false, zero = jnp.zeros((), bool), jnp.zeros((), dtype)
+        to_goal = st.goal - kinematics.tcp_pose(st.q_arm)[0]
+        heading = to_goal / jnp.maximum(jnp.linalg.norm(to_goal), 1e-6)
+        return EnvState(
+            data=d,
+            key=keys.next,
+            mass=mass,
+            goal=st.goal,
+            prev_action=zeros3,
+            t=t0,
+            ret=zero,
+            obs=obs,
+            reward=zero,
+            terminated=false,
+            truncated=false,
+            final_obs=obs,
+            metrics=StepMetrics(
+                success=false,
+                dist=jnp.abs(st.goal - kinematics.tcp_pose(st.q_arm)[0]),
+                dropped=false,
+                diverged=false,
+                mass=mass,
+                done=false,
+                episode_return=zero,
+                episode_length=t0,
+                held=false,
+                overshoot=zero,
+                settle_steps=t0,
+            ),
+            reached=false,
+            streak=t0,
+            overshoot=zero,
+            heading=heading,
+            grasp_z=st.grasp_z,
+        )
+
+    def step_env(self, state: EnvState, action: jax.Array, params: EnvParams) -> EnvState:
+        """One control period of one environment: the law, the physics substeps, reward and
+        termination. No time limit and no reset (see `Environment.step`)."""
+        r = self.robot
+        action = jnp.clip(action, -1.0, 1.0)
+        d = self.interface.control(self, state, action, params)
+
+        diverged = ~(jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel)))
+        diverged |= jnp.any(jnp.abs(d.qvel[r.arm_dof]) > MAX_JOINT_SPEED)
+        p, _ = self.tcp(d)
+        diff = state.goal - p
+        dist = jnp.linalg.norm(diff)
+        dropped = ~diverged & self.task.dropped(self, d, p, params)
+        near = (dist <= params.success_dist) & ~dropped & ~diverged
+        arrived = near & ~state.reached  # the first entry: the thesis's bonus, once
+        k = self.interface.stiffness(params.controller, action, params)
+        reward = jnp.where(diverged, 0.0, self.task.reward(diff, arrived, near, k, params))
+        terminated = (arrived & params.end_on_success) | dropped | diverged
+        t = state.t + 1
+        ret = state.ret + reward
+        streak = jnp.where(near, state.streak + 1, 0)
+        past = jnp.where(diverged, 0.0, jnp.maximum(jnp.dot(-diff, state.heading), 0.0))
+        reached = state.reached | near
+        overshoot = jnp.maximum(state.overshoot, past)
+        # no NaN leaves the environment: a diverged state is reported, then reset by `step`
+        obs = jnp.where(diverged, 0.0, self.observe(d, state.goal, action, t))
+        return state._replace(
+            data=d,
+            prev_action=action,
+            t=t,
+            ret=ret,
+            obs=obs,
+            reward=reward,
+            terminated=terminated,
+            truncated=jnp.zeros((), bool),
+            final_obs=obs,
+            metrics=StepMetrics(
+                success=reached,
+                dist=jnp.where(diverged, 0.0, jnp.abs(diff)),
+                dropped=dropped,
+                diverged=diverged,
+                mass=state.mass,
+                done=terminated,
+                episode_return=ret,
+                episode_length=t,
+                held=streak >= params.hold_steps,
+                overshoot=overshoot,
+                settle_steps=t - streak,
+            ),
+            reached=reached,
+            streak=streak,
+            overshoot=overshoot,
+        )
+
+    # ---- helpers ----------------------------------------------------------------------------
+    @staticmethod
+    def grasp_rotation(dtype):
+        return kinematics.tcp_pose(jnp.asarray(kinematics.Q_HOME, dtype))[1]
+
+    def _grasped(self, point):
+        """(q, qpos): the arm by IK from q_home with its TCP at `point` in the grasp
+        orientation, the cube centred between the closed fingers there."""
+        dtype = float_dtype()
+        q_home = jnp.asarray(kinematics.Q_HOME, dtype)
+        q = dyn.ik_dls(
+            kinematics.tcp_kinematics, q_home, point, self.grasp_rotation(dtype),
+            self.cfg.reset_ik_iters,
+        )  # fmt: skip
+        return q, robot.grasp_qpos(self.robot, q)
+
+    def grasp_at(self, state: EnvState, points) -> EnvState:
+        """`state` (a batch) with every environment's cube grasped at rest at `points` (B, 3),
+        the fingers squeezing, the grasp height (grasp_z) theirs; goals, masses and counters
+        unchanged. For tests, demos and scripted hand-overs (a scripted grasp between an
+        approach and a lift policy)."""
+        r = self.robot
+
+        def one(d, point, goal, t, prev):
+            q, qpos = self._grasped(point)
+            ctrl = d.ctrl.at[r.finger_act].set(0.0).at[r.arm_act].set(self.interface.arm_ctrl(q))
+            d = d._replace(qpos=qpos, qvel=jnp.zeros_like(d.qvel), ctrl=ctrl)
+            return d, self.observe(d, goal, prev, t)
+
+        data, obs = jax.vmap(one)(state.data, points, state.goal, state.t, state.prev_action)
+        grasp_z = jnp.asarray(points, state.grasp_z.dtype)[:, 2]
+        return state._replace(data=data, obs=obs, final_obs=obs, grasp_z=grasp_z)
+
+    def tcp(self, d: Physics):
+        """TCP position and velocity from qpos, qvel through the law's DH kinematics (equal to
+        MJX's site by test), so no forward pass is needed to observe."""
+        p, _, jac = kinematics.tcp_kinematics(d.qpos[self.robot.arm_qpos])
+        return p, jac[:3] @ d.qvel[self.robot.arm_dof]
+
+    @staticmethod
+    def obs_position(obs):
+        """The TCP position (m) an observation carries: its first three entries unscaled."""
+        lo, hi = jnp.asarray(WORKSPACE_LOW), jnp.asarray(WORKSPACE_HIGH)
+        return lo + (obs[..., :3] + 1.0) * (hi - lo) / 2.0
+
+    def observe(self, d: Physics, goal, prev_action, t):
+        """thesis: [p, x_d] scaled over the workspace to [-1, 1]; rich adds pdot (m/s), the
+        previous action and the elapsed fraction of the episode."""
+        lo, hi = jnp.asarray(WORKSPACE_LOW), jnp.asarray(WORKSPACE_HIGH)
+
+        def scale(x):
+            return 2.0 * (x - lo) / (hi - lo) - 1.0
+
+        p, pdot = self.tcp(d)
+        parts = [scale(p), scale(goal)]
+        if self.cfg.obs == "rich":
+            frac = t.astype(p.dtype) / self.cfg.episode_steps
+            parts += [pdot, prev_action, frac[None]]
+        return jnp.concatenate(parts)
+
+    def frames(self, state: EnvState, action, params: EnvParams) -> Frame:
+        """A batch's Frame: where each environment is after `action` was applied."""
+
+        def one(s, a):
+            k = self.interface.stiffness(params.controller, jnp.clip(a, -1.0, 1.0), params)
+            return Frame(self.obs_position(s.obs), s.metrics.dist, k, s.data.qpos)
+
+        return jax.vmap(one)(state, action)
+
+    def payload_offset(self, q_c, mass, params: EnvParams):
+        """The servos' payload feedforward as a joint-target offset (rad): kp^-1 J_p^T f with
+        f = -c m g_world the force that holds the carried cube at the TCP (its centre sits
+        there), c = params.payload_comp, J_p evaluated at the target q_c where the arm rests."""
+        r = self.robot
+        _, _, jac = kinematics.tcp_kinematics(q_c)
+        g = jnp.asarray(r.mj_model.opt.gravity, q_c.dtype)
+        hold = -params.payload_comp * self.task.payload(mass) * g
+        return jac[:3].T @ hold / jnp.asarray(r.servo_kp, q_c.dtype)
+
+    def law_inputs(self, d: Physics, goal):
+        """(ArmState, x_d - x with the orientation error, xdot = J qdot) of the law's model of
+        the arm (`vicjax.arm_model`) at the world's current joints: the same inputs whatever
+        engine steps the world."""
+        r = self.robot
+        s = arm_model.arm_state(d.qpos[r.arm_qpos], d.qvel[r.arm_dof])
+        r_grasp = self.grasp_rotation(s.pos.dtype)
+        err = jnp.concatenate([goal - s.pos, kinematics.orientation_error(s.rot, r_grasp)])
+        return s, err, s.jac @ s.qdot
+
+
+def float_dtype():
+    """The float dtype of the environment's arrays: float32, or float64 under jax_enable_x64."""
+    return jnp.zeros(()).dtype
