@@ -63,21 +63,21 @@ def profile(law: str, n: int, control_dt: float, settle_dt: float) -> dict:
         return jax.lax.scan(body, env.reset(key, p), jax.random.split(key, WARM_STEPS))[0]
 
     def one_target(s, a, p):
-        return iface.joint_target(env, env.model(s.mass), s, a, p)
+        return iface.joint_target(env, s, a, p)
 
     def law_ik(s, key, p):
         return jax.vmap(one_target, in_axes=(0, 0, None))(s, actions(key), p)
 
     def raw_rest(s):
         def one(s1):
-            m = env.model(s1.mass)
-            return jax.lax.fori_loop(0, steps, lambda _, d: mjx.step(m, d), s1.data)
+            m, d = env.engine.world(s1.mass, s1.data)
+            return jax.lax.fori_loop(0, steps, lambda _, d: mjx.step(m, d), d)
 
         return jax.vmap(one)(s)
 
     def raw_replay(s, q_c, p):
         def one(s1, q1):
-            return vic_env._servo_track(env, env.model(s1.mass), s1, q1, p)
+            return env.engine.run(s1.mass, s1.data, iface.servo_targets(env, s1, q1, p))
 
         return jax.vmap(one)(s, q_c)
 

@@ -4,8 +4,9 @@ physics steps per second, for several batch sizes, in one run on one device.
     python benchmarks/env_throughput.py [--envs 1024 4096 16384] [--interface admittance torque]
                                          [--out results/bench/env_throughput.json]
 
-Raw: the same scene (with the interface's actuators), a batch of grasped-cube states, fixed
-controls, `jax.vmap(mjx.step)` scanned for as many physics steps as the env does per call.
+Raw: the same scene (with the interface's actuators and each environment's cube mass), a batch
+of grasped-cube states, fixed controls, `jax.vmap(mjx.step)` scanned for as many physics steps
+as the env does per call. (The C MuJoCo engine's counterpart is benchmarks/engine_cpu.py.)
 Env: `UR5Env.step` (law, IK or per-substep torque law, substeps, reward, auto-reset) with
 random actions, for a chunk of control steps. Its `EnvParams` are an argument of the program,
 traced as in training (the controller is a traced index into `vicjax.dynamics.CONTROLLERS`).
@@ -42,15 +43,16 @@ class Case:
         env = vic_env.UR5Env.create(cfg)
         law = dyn.LawParams(k_low=0.0, k_high=1500.0, xi=0.2)
         self.params = vic_env.EnvParams(law=law, controller=dyn.CONTROLLERS.index("vic"))
-        m = env.robot.model
         steps = CONTROL_STEPS * cfg.substeps
 
         def reset(key, params):
             return env.reset(key, params)
 
-        def raw(d):
+        def raw(s):
+            m, d, axes = env.engine.batch(s.mass, s.data)
+
             def body(dd, _):
-                return jax.vmap(mjx.step, in_axes=(None, 0))(m, dd), None
+                return jax.vmap(mjx.step, in_axes=(axes, 0))(m, dd), None
 
             return jax.lax.scan(body, d, None, length=steps)[0]
 
@@ -64,7 +66,7 @@ class Case:
         self.fns = {"reset": reset, "raw": raw, "env": run_env}
         key, p = jax.random.PRNGKey(0), self.params
         shape = jax.eval_shape(reset, key, p)
-        self.args = {"reset": (key, p), "raw": (shape.data,), "env": (shape, key, p)}
+        self.args = {"reset": (key, p), "raw": (shape,), "env": (shape, key, p)}
         self.compiled: dict = {}
         self.compile_s: dict = {}
 
@@ -76,7 +78,7 @@ class Case:
     def measure(self) -> dict:
         p = self.params
         state = jax.block_until_ready(self.compiled["reset"](jax.random.PRNGKey(0), p))
-        t_raw = best_time(self.compiled["raw"], state.data)
+        t_raw = best_time(self.compiled["raw"], state)
         t_env = best_time(self.compiled["env"], state, jax.random.PRNGKey(1), p)
         physics_steps = CONTROL_STEPS * self.cfg.substeps * self.n
         return {

@@ -10,6 +10,8 @@
 #   bash benchmarks/gpu_session.sh precision     # the precision-lift study (issue 13), resumable
 #   bash benchmarks/gpu_session.sh lift-video    # train lift_vic, evaluate it, render its GIF,
 #                                                # then training throughput at 4096 envs
+#   bash benchmarks/gpu_session.sh law-switch    # issue 20: the arm model's law inputs against
+#                                                # MJX's, and env/raw mjx.step on the new path
 set -u
 out=${OUT:-results/gpu}
 mkdir -p "$out"
@@ -29,6 +31,13 @@ lift-video)
         "$out/" 2>/dev/null
     timeout 200 python3 benchmarks/train_throughput.py --envs 4096 \
         --out "$out/train_throughput.json" 2>&1 | quiet | tail -4
+    ;;
+law-switch)
+    timeout 300 python3 benchmarks/law_inputs.py --envs 4096 16384 \
+        --out "$out/law_inputs.json" 2>&1 | quiet | tee "$out/law_inputs.log"
+    timeout 260 python3 benchmarks/env_throughput.py --envs 4096 16384 \
+        --interface torque admittance --compile-threads 12 --out "$out/env_throughput.json" \
+        2>&1 | quiet | tee "$out/env_throughput.log"
     ;;
 bench-train)
     timeout 230 python3 benchmarks/env_throughput.py --envs 1024 4096 16384 \

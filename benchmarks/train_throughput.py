@@ -63,16 +63,16 @@ def measure(cfg: vcfg.Config, repeats: int) -> dict:
     env = progs.trainer.env
     n, substeps = spec.num_envs, env.cfg.substeps
     steps = spec.chunk * substeps
-    m = env.robot.model
+    def raw(s):
+        m, d, axes = env.engine.batch(s.mass, s.data)
 
-    def raw(d):
         def body(dd, _):
-            return jax.vmap(mjx.step, in_axes=(None, 0))(m, dd), None
+            return jax.vmap(mjx.step, in_axes=(axes, 0))(m, dd), None
 
         return jax.lax.scan(body, d, None, length=steps)[0]
 
     ts = progs.init(k_init, hyper)
-    data = jax.tree.map(lambda x: x.copy(), ts.env.data)  # the chunks donate ts
+    data = jax.tree.map(lambda x: x.copy(), ts.env)  # the chunks donate ts
     t0 = time.perf_counter()
     raw_c = jax.jit(raw).lower(data).compile()
     raw_compile = time.perf_counter() - t0

@@ -59,6 +59,15 @@ class MjxEngine:
         d = mjx.make_data(m).replace(qpos=phys.qpos, qvel=phys.qvel, ctrl=phys.ctrl)
         return m, d
 
+    def batch(self, mass, phys: Physics):
+        """(models, data, model_axes): a batch of worlds (a leading axis of mass and phys) as
+        MJX itself steps them, `jax.vmap(mjx.step, in_axes=(model_axes, 0))(models, data)`:
+        the raw baseline the benchmarks hold the environment to."""
+        axes = jax.tree.map(lambda _: None, self.model)
+        axes = axes.replace(body_mass=0, body_inertia=0, body_invweight0=0)
+        models, data = jax.vmap(self.world, out_axes=(axes, 0))(mass, phys)
+        return models, data, axes
+
     def run(self, mass, phys: Physics, ctrl) -> Physics:
         m, d = self.world(mass, phys)
 
