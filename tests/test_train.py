@@ -215,6 +215,36 @@ def test_evaluate_cli_writes_eval_and_plots(smoke_run, tmp_path, capsys):
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
 
 
+def test_evaluate_judges_the_policy_in_the_other_engine(smoke_run, tmp_path, capsys):
+    """`--engine mjx` on the smoke run (trained on C MuJoCo): eval.json names both engines,
+    sim_to_sim.json puts both on the same episodes (same masses), and the same policy does the
+    same there (the engines agree, tests/test_engines.py), so every paired difference's CI
+    holds 0 and the final distances agree to a millimetre. Catches an evaluation on the
+    training's engine under the other's name, episodes drawn differently per engine (the
+    masses would differ: side_by_side refuses), and a wrong pairing of the two."""
+    from vicjax import evaluate
+
+    out, _ = smoke_run
+    dest = tmp_path / "mjx"
+    args = [str(out), "--engine", "mjx", "--episodes", "8", "--out", str(dest), "--no-baselines"]
+    assert evaluate.main(args) == 0
+    printed = capsys.readouterr().out
+    ev = json.loads((dest / "eval.json").read_text())
+    assert (ev["engine"], ev["trained_engine"]) == ("mjx", "mujoco")
+    both = json.loads((dest / "sim_to_sim.json").read_text())
+    assert both["reference"] == "mujoco" and list(both["settings"]) == ["mujoco", "mjx"]
+    assert both["episodes"] == 8
+    assert both["settings"]["mjx"]["success"] == ev["success_rate"]
+    diff = both["settings"]["mjx"]["minus_reference"]
+    for k in ("success", "held", "final_distance_m"):
+        lo, hi = diff[k]["ci95"]
+        assert lo - 1e-9 <= 0.0 <= hi + 1e-9, (k, diff[k])
+    assert abs(diff["final_distance_m"]["mean"]) < 1e-3
+    assert "| mjx | all |" in printed
+    own = json.loads((out / "eval.json").read_text())
+    assert both["settings"]["mujoco"]["success"] == own["success_rate"]
+
+
 def test_evaluate_video_renders_the_evaluated_episodes(smoke_run, tmp_path):
     """`--video` writes an MP4 (and a GIF) of the evaluation's own episodes: one frame for
     the reset state and one per step of each first episode. Catches frames from the wrong
