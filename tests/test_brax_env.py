@@ -32,7 +32,8 @@ pytestmark = pytest.mark.xdist_group("brax")
 
 # Tiny: 2 physics steps per control step. vicjax's own episode_steps (1) is SHORTER than the
 # Brax time limit (2): an adapter that still applied its own limit would end episodes at step 1.
-TINY = dict(control_dt=0.004, episode_steps=1)
+# C MuJoCo: Brax's trainers on a CPU machine, as a user without a GPU runs them
+TINY = dict(control_dt=0.004, episode_steps=1, engine="mujoco")
 EPISODE = 2  # Brax's episode_length (EpisodeWrapper)
 N = 2  # environment slots
 T = 7  # steps per unroll: episodes {1,2}, {3,4}, {5,6}, {7} of each slot
@@ -104,7 +105,7 @@ def test_registered_config_and_no_own_time_limit_knob():
     Brax's episode_length. Catches: `num_envs` silently accepted; an invalid mass range."""
     env = _env()
     assert isinstance(env, vicjax.brax_env.VicjaxEnv) and env.config.phase == "lift"
-    assert env.observation_size == 6 and env.action_size == 3 and env.backend == "mjx"
+    assert env.observation_size == 6 and env.action_size == 3 and env.backend == "mujoco"
     assert env.episode_steps == 1 and env.config.substeps == 2
     approach = brax_envs.get_environment("vicjax_approach", obs="rich")
     assert approach.config.phase == "approach" and approach.observation_size == 13
