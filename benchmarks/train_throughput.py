@@ -63,6 +63,7 @@ def measure(cfg: vcfg.Config, repeats: int) -> dict:
     env = progs.trainer.env
     n, substeps = spec.num_envs, env.cfg.substeps
     steps = spec.chunk * substeps
+
     def raw(s):
         m, d, axes = env.engine.batch(s.mass, s.data)
 
