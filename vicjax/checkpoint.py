@@ -6,8 +6,8 @@ Owns the file format (FORMAT = 2): one uncompressed `.npz` holding
   - `tree/<name>` for every leaf, where <name> is the leaf's path in the tree with its parts
     joined by dots: NamedTuple fields and dataclass attributes by their name, sequence items
     by their index, dict keys by `str(key)`. E.g. `td3.actor.0.w` (TrainState.td3 -> TD3State
-    .actor -> the first Dense layer -> w) or `env.data.qpos` (an mjx.Data attribute). A tree
-    that is a single array has the empty name.
+    .actor -> the first Dense layer -> w) or `env.data.qpos` (the environments' joint
+    positions). A tree that is a single array has the empty name.
 
 Leaves are matched by name, not by position, so a mismatch names the field, a reordering of
 fields still loads, and part of a tree (a policy's parameters) can be loaded alone with

@@ -1,8 +1,9 @@
 """A short demonstration of the scene and the law: cubes grasped, the arm holding a goal.
 
-`python -m vicjax.demo [--mass 4] [--seconds 2] [--envs 4]` grasps a cube of a different mass
-in each environment at a goal 0.2 m above the table, runs the impedance law there in both
-interfaces for a few simulated seconds, and prints how far the TCP sagged and the cube slipped.
+`python -m vicjax.demo [--mass 4] [--seconds 2] [--envs 4] [--engine mujoco|mjx]` grasps a cube
+of a different mass in each environment at a goal 0.2 m above the table, runs the impedance law
+there in both interfaces for a few simulated seconds, and prints how far the TCP sagged and the
+cube slipped. The default engine is C MuJoCo (seconds on any CPU); `--engine mjx` runs MJX.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ def main(argv=None) -> None:
     ap.add_argument("--mass", type=float, default=4.0, help="heaviest cube mass in kg")
     ap.add_argument("--seconds", type=float, default=2.0)
     ap.add_argument("--envs", type=int, default=4)
+    ap.add_argument("--engine", choices=vic_env.ENGINES, default="mujoco")
     args = ap.parse_args(argv)
     masses = np.linspace(1.0, args.mass, args.envs)
     robot.check_cube_mass(masses, args.envs)
@@ -37,6 +39,7 @@ def main(argv=None) -> None:
             num_envs=args.envs,
             control_dt=dt,
             episode_steps=10_000,
+            engine=args.engine,
         )
         env = vic_env.UR5Env.create(cfg)
         p = vic_env.EnvParams(
@@ -61,7 +64,7 @@ def main(argv=None) -> None:
                 f" {1e3 * np.linalg.norm(cube[i] - tcp[i]):8.2f}"
             )
         print(
-            f"  ({args.envs} envs x {args.seconds} s simulated in "
+            f"  ({args.envs} envs x {args.seconds} s simulated on {args.engine} in "
             f"{time.perf_counter() - t0:.1f} s, compilation included)"
         )
 
