@@ -1,7 +1,7 @@
 """The C MuJoCo engine on a CPU: the environment against raw `mujoco.rollout` and against MJX on
 the same CPU, and training throughput with TD3's updates included.
 
-    python benchmarks/engine_cpu.py [--envs 256 1024 4096] [--mjx-envs 256] [--control-steps 4]
+    python benchmarks/engine_cpu.py [--envs 256 1024 4096] [--mjx-envs 128] [--control-steps 4]
         [--train lift_vic precision_torque] [--out results/bench/engine_cpu.json]
 
 Interfaces, each from its experiment file: `torque` (experiments/lift_vic.toml: the law at
@@ -18,9 +18,11 @@ control steps of random actions, so the cubes are grasped and the arms moving):
 - `replay`: the same rollout replaying the controls the environment applied (its own motion),
            for the torque interface: the fair physics-only baseline for a moving arm;
 - `mjx`:   `UR5Env.step` on MJX on the same CPU, one control step timed after the compiling
-           call, for the batches in `--mjx-envs` (MJX runs a few hundred physics steps/s here,
-           nearly whatever the batch: an admittance control step of 1024 environments takes
-           over ten minutes).
+           call, at the batches of `--mjx-envs` (default 128). MJX runs a few hundred physics
+           steps/s here, nearly whatever the batch (SPEC section 6: 335 at 32 worlds, 405 at
+           128), and at 256 worlds it did not finish one step in 5 minutes (2026-12-15, every
+           thread idle, MJX's raw step alone too). `c_over_mjx` is the C engine's rate at each
+           batch over MJX's at its largest measured batch.
 
 All rates are physics steps per second (environments x physics steps / wall time), best of 3
 after a warm call, programs compiled first. `c_over_raw`, `c_over_replay` and `c_over_mjx` are
@@ -36,7 +38,6 @@ import time
 from pathlib import Path
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 from _report import best_time, write_json
 
@@ -80,7 +81,7 @@ def _start(env, params):
     return jax.block_until_ready(_stepper(env, WARM)(s, jax.random.PRNGKey(1), params))
 
 
-def measure(interface: str, n: int, control_steps: int, with_mjx: bool) -> dict:
+def measure(interface: str, n: int, control_steps: int) -> dict:
     env, params = _env(interface, n, "mujoco")
     substeps = env.cfg.substeps + env.cfg.settle_substeps
     physics = control_steps * substeps * n
@@ -126,19 +127,25 @@ def measure(interface: str, n: int, control_steps: int, with_mjx: bool) -> dict:
         ctrl = np.concatenate(seen, axis=1)
         t_replay = best_time(lambda: worlds.step(*args, ctrl))
         row.update(replay_steps_per_s=physics / t_replay, c_over_replay=t_replay / t_c)
-    if with_mjx:
-        mjx_env, _ = _env(interface, n, "mjx")
-        mjx_state = jax.tree.map(jnp.asarray, state)
-        mjx_step = _stepper(mjx_env, 1)
-        t0 = time.perf_counter()
-        jax.block_until_ready(mjx_step(mjx_state, jax.random.PRNGKey(2), params))
-        row["mjx_compile_and_first_call_s"] = time.perf_counter() - t0
-        t0 = time.perf_counter()  # one more call: MJX takes tens of seconds per call here
-        jax.block_until_ready(mjx_step(mjx_state, jax.random.PRNGKey(2), params))
-        t_mjx = time.perf_counter() - t0
-        row["mjx_steps_per_s"] = substeps * n / t_mjx
-        row["c_over_mjx"] = row["c_steps_per_s"] / row["mjx_steps_per_s"]
     return row
+
+
+def measure_mjx(interface: str, n: int) -> dict:
+    env, params = _env(interface, n, "mjx")
+    substeps = env.cfg.substeps + env.cfg.settle_substeps
+    state = _start(env, params)
+    step = _stepper(env, 1)
+    t0 = time.perf_counter()
+    jax.block_until_ready(step(state, jax.random.PRNGKey(2), params))
+    compile_s = time.perf_counter() - t0
+    t0 = time.perf_counter()  # one more call: MJX takes tens of seconds per call here
+    jax.block_until_ready(step(state, jax.random.PRNGKey(2), params))
+    return {
+        "interface": interface,
+        "num_envs": n,
+        "mjx_steps_per_s": substeps * n / (time.perf_counter() - t0),
+        "mjx_compile_and_first_call_s": compile_s,
+    }
 
 
 def measure_training(name: str, chunks: int) -> dict:
@@ -171,22 +178,34 @@ def measure_training(name: str, chunks: int) -> dict:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--envs", type=int, nargs="+", default=[256, 1024, 4096])
-    ap.add_argument("--mjx-envs", type=int, nargs="*", default=[256])
+    ap.add_argument("--mjx-envs", type=int, nargs="*", default=[128])
     ap.add_argument("--interface", nargs="+", default=list(CASES), choices=list(CASES))
     ap.add_argument("--control-steps", type=int, default=4)
     ap.add_argument("--train", nargs="*", default=list(TRAIN), choices=list(TRAIN))
     ap.add_argument("--train-chunks", type=int, default=3)
     ap.add_argument("--out", default="results/bench/engine_cpu.json")
     args = ap.parse_args(argv)
+    mjx = {}
+    for interface in args.interface:
+        for n in args.mjx_envs:
+            m = measure_mjx(interface, n)
+            mjx[interface] = m  # the largest batch measured counts
+            print(f"MJX on this CPU, {interface}, {n} envs: {m['mjx_steps_per_s']:,.0f} physics "
+                  f"steps/s (compile and first call {m['mjx_compile_and_first_call_s']:.0f} s)",
+                  flush=True)  # fmt: skip
     rows = []
     print(
         f"{'interface':<11} {'envs':>5} | physics steps/s: {'C engine':>10} {'raw':>10} "
-        f"{'replay':>10} {'MJX':>8} | C/raw C/replay C/MJX",
+        f"{'replay':>10} | C/raw C/replay C/MJX",
         flush=True,
     )
     for interface in args.interface:
         for n in args.envs:
-            r = measure(interface, n, args.control_steps, n in args.mjx_envs)
+            r = measure(interface, n, args.control_steps)
+            if interface in mjx:
+                r["mjx_steps_per_s"] = mjx[interface]["mjx_steps_per_s"]
+                r["mjx_num_envs"] = mjx[interface]["num_envs"]
+                r["c_over_mjx"] = r["c_steps_per_s"] / r["mjx_steps_per_s"]
             rows.append(r)
 
             def f(k, fmt, r=r):
@@ -194,9 +213,9 @@ def main(argv=None):
 
             print(
                 f"{interface:<11} {n:>5} | {f('c_steps_per_s', ',.0f'):>27} "
-                f"{f('raw_steps_per_s', ',.0f'):>10} {f('replay_steps_per_s', ',.0f'):>10} "
-                f"{f('mjx_steps_per_s', ',.0f'):>8} | {f('c_over_raw', '.2f'):>5} "
-                f"{f('c_over_replay', '.2f'):>8} {f('c_over_mjx', ',.0f'):>5}",
+                f"{f('raw_steps_per_s', ',.0f'):>10} {f('replay_steps_per_s', ',.0f'):>10} | "
+                f"{f('c_over_raw', '.2f'):>5} {f('c_over_replay', '.2f'):>8} "
+                f"{f('c_over_mjx', ',.0f'):>5}",
                 flush=True,
             )
     training = []
@@ -211,7 +230,7 @@ def main(argv=None):
             flush=True,
         )
     threads = rows[0]["threads"] if rows else None
-    write_json(args.out, rows=rows, training=training, cpu_threads=threads)
+    write_json(args.out, rows=rows, mjx=list(mjx.values()), training=training, cpu_threads=threads)
 
 
 if __name__ == "__main__":
