@@ -98,7 +98,7 @@ def test_sweep_of_the_precision_lift_writes_the_comparison(tmp_path):
     (g,) = [
         sweep.prepare(m, env=MassFakeEnv(cfg.spec().env)) for m in sweep.group(sweep.expand(cfg))
     ]
-    rows, comparison = sweep.run_group(g, log=lambda *a: None)
+    rows, comparison, _ = sweep.run_group(g, log=lambda *a: None)
     assert comparison is not None and len(comparison["members"]) == 4
     for r, m in zip(rows, comparison["members"], strict=True):
         assert r[-1]["gain_vs_best_constant"] == m["gain"]["best_constant"]["reward"]["all"]["mean"]

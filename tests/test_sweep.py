@@ -1,6 +1,7 @@
 """Sweeps: grid expansion, bad specs, and member i of a vmapped sweep equals a single run."""
 
 import csv
+import json
 from pathlib import Path
 
 import jax
@@ -120,6 +121,22 @@ def test_smoke_sweep_writes_summary_of_every_member(tmp_path, monkeypatch):
     assert all(0.0 <= float(r["eval_success_rate"]) <= 1.0 for r in rows)
     assert len(list((out / "members").glob("member_*.csv"))) == 4
     assert (out / "learning_curves.png").stat().st_size > 10_000
+    # each member's final policy, alone, as a run folder `vicjax.evaluate` judges: the same
+    # episodes and the same result as the sweep's own evaluation of that member. Catches a
+    # member saved with another member's actor or config (seed), and a policy file that holds
+    # more than the actor.
+    from vicjax import checkpoint as ckpt
+    from vicjax import evaluate
+
+    for i in (1, 2):
+        member = out / "members" / f"member_{i:03d}"
+        names = set(np.load(member / "checkpoints" / "last.npz").files)
+        assert all(n.startswith("tree/td3.actor.") for n in names - {"format", "meta"})
+        assert ckpt.read_meta(member / "checkpoints" / "last.npz")["iteration"] == 10
+        dest = tmp_path / f"judged_{i}"
+        assert evaluate.main([str(member), "--out", str(dest), "--no-baselines"]) == 0
+        judged = json.loads((dest / "eval.json").read_text())
+        assert judged["episode_reward"] == pytest.approx(float(rows[i]["eval_episode_reward"]))
     # --resume keeps the finished program: nothing is compiled or trained again and the
     # summary is the same; a changed setting is not taken for done. Catches a resume that
     # retrains, drops the kept rows, or reuses rows of another config.
@@ -146,7 +163,7 @@ def test_sweep_baselines_per_member_on_the_fake_environment():
     cfg = vcfg.load(SMOKE, ["train.baselines=true", "train.baseline_grid=2"])
     members = sweep.expand(cfg)
     (g,) = [sweep.prepare(m, env=FakeEnv(cfg.spec().env)) for m in sweep.group(members)]
-    rows, comparison = sweep.run_group(g, log=lambda *a: None)
+    rows, comparison, _ = sweep.run_group(g, log=lambda *a: None)
     assert comparison is None  # the thesis's lift: runner.baselines, not the comparison
     assert len(rows) == len(members) == 4
     for r in rows:

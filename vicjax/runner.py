@@ -493,6 +493,19 @@ def checkpoint_path(run_dir: Path) -> Path:
     return Path(run_dir) / CHECKPOINT
 
 
+def save_policy(run_dir, cfg: vcfg.Config, actor, meta: dict) -> Path:
+    """A run folder that holds a policy alone: the resolved `config.toml` and a checkpoint with
+    only the actor's parameters (under the training state's own names, `td3.actor.*`), which
+    `restore(run_dir)` and so `python -m vicjax.evaluate` read as they read a training run's.
+    `meta` needs the "iteration" the policy was trained for. A sweep saves each member's."""
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / "config.toml").write_text(vcfg.to_toml(cfg))
+    path = checkpoint_path(run_dir)
+    ckpt.save(path, {"td3": {"actor": actor}}, meta)
+    return path
+
+
 def restore(run_dir, checkpoint=None, *, whole: bool = False) -> Restored:
     """A run folder's config and checkpoint (default its last): the policy alone, or with
     whole=True the entire training state to continue from. ConfigError / CheckpointError

@@ -178,10 +178,11 @@ def compile_group(g: Group) -> runner.Programs:
 
 def run_group(
     g: Group, log=print, compiled: runner.Programs | None = None
-) -> tuple[list[list[dict]], dict | None]:
+) -> tuple[list[list[dict]], dict | None, Any]:
     """Trains every member of one group at once; returns per-member lists of chunk rows, each
-    member's greedy evaluation in its last row, and the group's comparison (the precision
-    lift's `compare.compare` with train.baselines on, else None)."""
+    member's greedy evaluation in its last row, the group's comparison (the precision lift's
+    `compare.compare` with train.baselines on, else None) and the members' final actors
+    (stacked along a leading member axis)."""
     progs = compiled or g.progs
     cfg = g.config
     spec = progs.spec
@@ -249,7 +250,7 @@ def run_group(
         rows[i][-1]["eval_held_rate"] = s["held_rate"]
         rows[i][-1]["eval_episode_reward"] = s["episode_reward"]
         rows[i][-1]["eval_final_distance_m"] = s["final_distance_m"]
-    return rows, comparison
+    return rows, comparison, ts.td3.actor
 
 
 def write_outputs(
@@ -328,6 +329,12 @@ def _record(m: Member) -> Path:
     return Path("members") / f"member_{m.index:03d}.json"
 
 
+def policy_dir(m: Member) -> Path:
+    """The member's saved policy: a run folder (config.toml, checkpoints/last.npz) with the
+    actor alone, for `python -m vicjax.evaluate`."""
+    return Path("members") / f"member_{m.index:03d}"
+
+
 def load_done(out: Path, members: list[Member]) -> dict[int, list[dict]]:
     """The rows of the members already done in `out` whose resolved config is this one's."""
     done = {}
@@ -385,9 +392,12 @@ def main(argv=None) -> int:
     compile_wall = compile0 + time.perf_counter() - t0
     for gi, (g, c) in enumerate(zip(groups, compiled, strict=True)):
         print(f"program {gi + 1}/{len(groups)}: {len(g.members)} members", flush=True)
-        group_rows, comparison = run_group(g, compiled=c)
-        for m, r in zip(g.members, group_rows, strict=True):
+        group_rows, comparison, actors = run_group(g, compiled=c)
+        for i, (m, r) in enumerate(zip(g.members, group_rows, strict=True)):
             all_rows[m.index] = r
+            # the member's final policy, a run folder `vicjax.evaluate` reads (either engine)
+            meta = {"iteration": r[-1]["iteration"], "chunk": r[-1]["chunk"], "seed": m.seed}
+            runner.save_policy(out / policy_dir(m), m.config, runner.member(actors, i), meta)
         if comparison is not None:
             out.mkdir(parents=True, exist_ok=True)
             comparison["member_index"] = [m.index for m in g.members]
