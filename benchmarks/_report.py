@@ -1,6 +1,8 @@
 """What every benchmark shares: `best_time`, the best wall time of a compiled program over a
-few calls after a warm one, and `write_json`, the JSON next to its table that names the date,
-the device, the jax and Python versions, and then the benchmark's own fields."""
+few calls after a warm one, `random_steps`, an environment stepped with uniformly random
+actions (the states the benchmarks time from, and the work they time), and `write_json`, the
+JSON next to its table that names the date, the device, the jax and Python versions, and then
+the benchmark's own fields."""
 
 from __future__ import annotations
 
@@ -22,6 +24,21 @@ def best_time(fn, *args, repeats: int = 3) -> float:
         jax.block_until_ready(fn(*args))
         best = min(best, time.perf_counter() - t0)
     return best
+
+
+def random_steps(env, steps: int):
+    """`run(state, key, params)`: `steps` batched `env.step`s with actions uniform in [-1, 1]
+    (a fresh subkey a step), un-jitted, for jax.jit or a larger program."""
+    n = env.cfg.num_envs
+
+    def run(s, key, p):
+        def body(c, k):
+            a = jax.random.uniform(k, (n, env.cfg.act_dim), minval=-1.0, maxval=1.0)
+            return env.step(c, a, p), None
+
+        return jax.lax.scan(body, s, jax.random.split(key, steps))[0]
+
+    return run
 
 
 def write_json(path: str | Path, **fields) -> Path:

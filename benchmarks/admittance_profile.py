@@ -28,7 +28,7 @@ import time
 
 import jax
 import jax.numpy as jnp
-from _report import best_time, write_json
+from _report import best_time, random_steps, write_json
 
 from vicjax import dynamics as dyn
 from vicjax import env as vic_env
@@ -57,10 +57,7 @@ def profile(law: str, n: int, control_dt: float, settle_dt: float) -> dict:
         return jax.random.uniform(key, (n, 3), minval=-1.0, maxval=1.0)
 
     def rollout(key, p):
-        def body(s, k_step):
-            return env.step(s, actions(k_step), p), None
-
-        return jax.lax.scan(body, env.reset(key, p), jax.random.split(key, WARM_STEPS))[0]
+        return random_steps(env, WARM_STEPS)(env.reset(key, p), key, p)
 
     def one_target(s, a, p):
         return iface.joint_target(env, s, a, p)

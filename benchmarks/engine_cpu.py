@@ -39,7 +39,7 @@ from pathlib import Path
 
 import jax
 import numpy as np
-from _report import best_time, write_json
+from _report import best_time, random_steps, write_json
 
 from vicjax import config as vcfg
 from vicjax import runner
@@ -64,16 +64,7 @@ def _env(interface: str, n: int, engine: str):
 
 
 def _stepper(env, steps: int):
-    n = env.cfg.num_envs
-
-    def run(s, key, p):
-        def body(c, k):
-            a = jax.random.uniform(k, (n, 3), minval=-1.0, maxval=1.0)
-            return env.step(c, a, p), None
-
-        return jax.lax.scan(body, s, jax.random.split(key, steps))[0]
-
-    return jax.jit(run)
+    return jax.jit(random_steps(env, steps))
 
 
 def _start(env, params):

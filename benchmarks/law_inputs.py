@@ -27,7 +27,7 @@ import dataclasses
 
 import jax
 import jax.numpy as jnp
-from _report import best_time, write_json
+from _report import best_time, random_steps, write_json
 
 from vicjax import arm_model
 from vicjax import dynamics as dyn
@@ -86,14 +86,8 @@ def measure(n: int, control_dt: float) -> dict:
     params = vic_env.EnvParams(law=dyn.LawParams(k_low=0.0, k_high=1500.0, xi=0.2))
     r = env.robot
 
-    def actions(key):
-        return jax.random.uniform(key, (n, 3), minval=-1.0, maxval=1.0)
-
     def rollout(key, p):
-        def body(s, k):
-            return env.step(s, actions(k), p), None
-
-        return jax.lax.scan(body, env.reset(key, p), jax.random.split(key, WARM_STEPS))[0]
+        return random_steps(env, WARM_STEPS)(env.reset(key, p), key, p)
 
     def inputs_mjx(s):
         def one(mass, phys):
@@ -105,22 +99,13 @@ def measure(n: int, control_dt: float) -> dict:
     def inputs_model(s):
         return jax.vmap(arm_model.arm_state)(s.data.qpos[:, r.arm_qpos], s.data.qvel[:, r.arm_dof])
 
-    def steps(e):
-        def run(s, key, p):
-            def body(c, k):
-                return e.step(c, actions(k), p), None
-
-            return jax.lax.scan(body, s, jax.random.split(key, CONTROL_STEPS))[0]
-
-        return run
-
     key = jax.random.PRNGKey(0)
     state = jax.block_until_ready(jax.jit(rollout)(key, params))
     progs = {
         "inputs_mjx": (inputs_mjx, (state,)),
         "inputs_model": (inputs_model, (state,)),
-        "torque_old": (steps(old), (state, key, params)),
-        "torque_new": (steps(env), (state, key, params)),
+        "torque_old": (random_steps(old, CONTROL_STEPS), (state, key, params)),
+        "torque_new": (random_steps(env, CONTROL_STEPS), (state, key, params)),
     }
     ms = {}
     for name, (fn, args) in progs.items():
