@@ -1,13 +1,13 @@
 """The UR5 approach / lift / precision-lift environment (SPEC section 3), one package:
 
-- `types`: `EnvConfig` (static), `EnvParams` (traced), `EnvState`, `StepMetrics`, `Frame`, and
-  the checks that tie fields together;
+- `types`: `EnvConfig` (static), `EnvParams` (traced), `EnvState` with the world's `Physics`,
+  `StepMetrics`, `Frame`, and the checks that tie fields together;
 - `ur5`: `UR5Env`, the single-environment core (reset, control step, observation, reward,
   termination);
 - `tasks`: what an episode is (approach, lift, precision lift) and the rewards;
 - `interfaces`: how the law reaches the arm (the two admittance laws through the servos, the
   torque law);
-- `engines`: the world's state (`Physics`) and the engines by name (`env.engine`);
+- `engines`: the engine contract and the engines by name (`env.engine`);
 - `engine_mjx`: MJX, every world inside the jitted program (the GPU engine);
 - `engine_mujoco`: C MuJoCo on the CPU's threads, called from inside the jitted program;
 - `batched`: `Environment`, the batched wrapper with the time limit and automatic resets.
@@ -17,7 +17,6 @@ Everything a user or another module needs is importable from here (`from vicjax 
 
 from vicjax import kinematics
 from vicjax.env.batched import Environment
-from vicjax.env.engines import ENGINES, Physics
 from vicjax.env.interfaces import (
     AdmittanceInterface,
     ThesisCodeAdmittance,
@@ -40,6 +39,7 @@ from vicjax.env.tasks import (
     thesis_reward,
 )
 from vicjax.env.types import (
+    ENGINES,
     GOAL_MODES,
     LAWS,
     MASS_LIMIT,
@@ -54,6 +54,7 @@ from vicjax.env.types import (
     EnvParams,
     EnvState,
     Frame,
+    Physics,
     StepMetrics,
     check_config,
     check_mass_range,

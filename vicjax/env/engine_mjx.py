@@ -17,7 +17,7 @@ import jax.numpy as jnp
 
 from vicjax._mjx import jac_dot, mjx
 from vicjax.arm_model import ArmState
-from vicjax.env.engines import Physics
+from vicjax.env.types import Physics
 from vicjax.robot import Robot
 
 

@@ -30,7 +30,7 @@ import mujoco
 import numpy as np
 from mujoco import rollout as mj_rollout
 
-from vicjax.env.engines import Physics
+from vicjax.env.types import Physics
 from vicjax.robot import Robot
 
 

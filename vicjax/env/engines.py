@@ -1,10 +1,10 @@
 """The physics engines the environment steps its worlds with, chosen by name (`env.engine`,
 SPEC section 6), the way Brax's `PipelineEnv` picks a physics pipeline.
 
-Owns the world's state as the environment keeps it (`Physics`: qpos, qvel, ctrl: with the
-scene's warm start disabled and no activations, that is all either engine needs to go on) and
-the engine contract. An engine steps ONE world (the environment vmaps it; a batched engine sees
-the whole batch at once):
+Owns the choice of engine by name and the engine contract (the world's state it steps is
+`vicjax.env.types.Physics`: qpos, qvel, ctrl; with the scene's warm start disabled and no
+activations, that is all either engine needs to go on). An engine steps ONE world (the
+environment vmaps it; a batched engine sees the whole batch at once):
 
 - `run(mass, phys, ctrl) -> Physics`: len(ctrl) physics steps, ctrl[i] applied during step i
   (open loop: the admittance interfaces' servo targets over a control period);
@@ -19,19 +19,7 @@ jitted program). Each is imported only when chosen, so a C MuJoCo run never load
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
-import jax
-
-ENGINES = ("mjx", "mujoco")
-
-
-class Physics(NamedTuple):
-    """One world's state between control steps."""
-
-    qpos: jax.Array  # (nq,)
-    qvel: jax.Array  # (nv,)
-    ctrl: jax.Array  # (nu,) the controls last applied (the finger servos' targets among them)
+from vicjax.env.types import ENGINES
 
 
 def make(name: str, robot):

@@ -25,8 +25,7 @@ import jax.numpy as jnp
 
 from vicjax import dynamics as dyn
 from vicjax import kinematics
-from vicjax.env.engines import Physics
-from vicjax.env.types import WORKSPACE_HIGH, WORKSPACE_LOW, EnvConfig, EnvParams, EnvState
+from vicjax.env.types import WORKSPACE_HIGH, WORKSPACE_LOW, EnvConfig, EnvParams, EnvState, Physics
 
 if TYPE_CHECKING:
     from vicjax.env.ur5 import UR5Env

@@ -17,8 +17,7 @@ import jax.numpy as jnp
 
 from vicjax import dynamics as dyn
 from vicjax import kinematics
-from vicjax.env.engines import Physics
-from vicjax.env.types import EnvConfig, EnvParams
+from vicjax.env.types import EnvConfig, EnvParams, Physics
 
 if TYPE_CHECKING:
     from vicjax.env.ur5 import UR5Env

@@ -3,8 +3,8 @@ metrics, and the rules that tie configuration fields together (SPEC section 3).
 
 Owns `EnvConfig` (static: shapes, counts, names; a change recompiles), `EnvParams` (floats and
 the controller's index, all traceable), `EnvState` (one environment, or a batch along a leading
-axis), `StepMetrics`, `Frame`, the named choices, the workspace box and the validators
-`check_config` and `check_mass_range`. Nothing here steps physics.
+axis) with the world's `Physics`, `StepMetrics`, `Frame`, the named choices, the workspace box
+and the validators `check_config` and `check_mass_range`. Nothing here steps physics.
 """
 
 from __future__ import annotations
@@ -17,7 +17,6 @@ import jax
 
 from vicjax import dynamics as dyn
 from vicjax import robot
-from vicjax.env.engines import ENGINES, Physics
 
 TASKS = dyn.PHASES  # ("approach", "lift")
 OBS_MODES = ("thesis", "rich")
@@ -33,6 +32,16 @@ MAX_JOINT_SPEED = 100.0  # rad/s; beyond it the simulation has diverged
 MASS_LIMIT = robot.MAX_CUBE_MASS  # kg; the gripper's friction margin is sized for 4 kg
 LAWS = dyn.LAWS  # ("thesis_text", "thesis_code")
 SERVOS = robot.SERVOS  # ("plain", "gravcomp")
+ENGINES = ("mjx", "mujoco")  # the physics engines (vicjax.env.engines)
+
+
+class Physics(NamedTuple):
+    """One world's state between control steps: with the scene's warm start disabled and no
+    activations, all an engine needs to go on."""
+
+    qpos: jax.Array  # (nq,)
+    qvel: jax.Array  # (nv,)
+    ctrl: jax.Array  # (nu,) the controls last applied (the finger servos' targets among them)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -39,7 +39,6 @@ from vicjax import arm_model, kinematics, robot
 from vicjax import dynamics as dyn
 from vicjax.env import engines
 from vicjax.env.batched import Environment
-from vicjax.env.engines import Physics
 from vicjax.env.interfaces import (
     AdmittanceInterface,
     ThesisCodeAdmittance,
@@ -63,6 +62,7 @@ from vicjax.env.types import (
     EnvParams,
     EnvState,
     Frame,
+    Physics,
     StepMetrics,
     check_config,
 )
