@@ -30,10 +30,13 @@ def test_command_line_modules_never_import_each_other(cli):
     assert not (_imports(cli) & other)
 
 
-@pytest.mark.parametrize("name", ["dynamics", "td3", "nn", "optim", "replay", "trainer"])
+@pytest.mark.parametrize(
+    "name", ["dynamics", "arm_model", "kinematics", "td3", "nn", "optim", "replay", "trainer"]
+)
 def test_core_knows_nothing_of_mujoco_or_the_config(name):
-    """The law and the learner are pure array code; the trainer gets a TrainSpec, never the
-    config. Catches a MuJoCo or config import creeping into them."""
+    """The law, the law's model of the arm and the learner are pure array code; the trainer
+    gets a TrainSpec, never the config. Catches a MuJoCo or config import creeping into them
+    (the arm model reading the simulator instead of its own parameters)."""
     bad = {"mujoco", "vicjax.robot", "vicjax._mjx", "vicjax.config"}
     if name != "trainer":
         bad |= {"vicjax.env"}
@@ -45,3 +48,19 @@ def test_only_the_adapter_imports_brax_flax_or_optax():
         mods = _imports(path.stem)
         heavy = {m for m in mods if m.split(".")[0] in ("brax", "flax", "optax")}
         assert not heavy or path.stem == "brax_env", (path.name, heavy)
+
+
+@pytest.mark.parametrize(
+    "name", ["env/ur5", "env/tasks", "env/interfaces", "env/types", "env/batched"]
+)
+def test_only_the_engines_touch_a_physics_engine(name):
+    """The engine is a strategy chosen by name in `env/engines.py`: the environment, its tasks
+    and interfaces import neither MuJoCo nor MJX and never name an engine. Catches UR5Env
+    branching on the engine, or the law reading an engine's internals."""
+    mods = _imports(name)
+    assert not {m for m in mods if m.split(".")[0] == "mujoco" or m == "vicjax._mjx"}
+    assert not {m for m in mods if m.startswith("vicjax.env.engine_")}
+    if name != "env/types":  # where the engines' names are declared (ENGINES)
+        tree = ast.parse((PKG / f"{name}.py").read_text())
+        names = {n.value for n in ast.walk(tree) if isinstance(n, ast.Constant)}
+        assert not names & {"mjx", "mujoco"}
