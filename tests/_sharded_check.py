@@ -71,4 +71,12 @@ assert w.sharding.is_fully_replicated and n_devices(w) == 4
 close(four.td3.actor, one.td3.actor)
 close(four.td3.critic1, one.td3.critic1)
 np.testing.assert_array_equal(four.env.obs[:, :3], one.env.obs[:, :3])  # same t, episode ids
+# ---- the C MuJoCo engine: one device per process (its host models are per process) ----------
+for devices in (0, 4):
+    try:
+        runner.device_mesh(vcfg.load(SMOKE_SWEEP, [f"train.devices={devices}"]).spec(), devices)
+    except vcfg.ConfigError as err:
+        assert "one device per process" in str(err) and "train.devices" in str(err), err
+    else:
+        raise AssertionError("the C engine took four devices of one process")
 print(json.dumps({"ok": True, "updates": u4}))

@@ -153,8 +153,7 @@ def test_role_decides_spec_hyper_and_program(key):
     static setting that the spec leaves out (the sweep bug: `td3.batch_size` swept but every
     member trained with the first member's value), a traced one that the program never
     receives, and a field whose role is declared but not honoured."""
-    # MJX: train.devices > 1 is refused with the C MuJoCo engine (tested on its own)
-    base = vcfg.load(SMOKE, ["td3.buffer_size=4096", "td3.max_grad_norm=1.0", 'env.engine="mjx"'])
+    base = vcfg.load(SMOKE, ["td3.buffer_size=4096", "td3.max_grad_norm=1.0"])
     other = _other_value(key, vcfg.get(base, key))
     changed = vcfg.with_values(base, {key: other, **_NEEDS.get(key, {})})
     role = vcfg.fields()[key].metadata["role"]
@@ -207,14 +206,3 @@ def test_trainer_never_imports_the_config_module():
         "assert 'vicjax.config' not in sys.modules, 'trainer imports config'\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)
-
-
-@pytest.mark.parametrize("devices", [0, 2])
-def test_the_c_engine_refuses_several_devices(devices):
-    """Catches train.devices other than 1 reaching a program whose worlds step on this host's
-    CPU threads (nothing to shard): refused before anything compiles, naming the field."""
-    with pytest.raises(vcfg.ConfigError, match=r"train\.devices must be 1 with env\.engine"):
-        vcfg.load(SMOKE, [f"train.devices={devices}"])
-    assert (
-        vcfg.load(SMOKE, [f"train.devices={devices}", 'env.engine="mjx"']).train.devices == devices
-    )

@@ -392,11 +392,6 @@ def _check_rules(cfg: Config) -> None:
             f"env.payload_comp ({e.payload_comp:g}) is the joint servos' payload feedforward and "
             f"needs env.interface = 'admittance', got {e.interface!r}"
         )
-    if e.engine == "mujoco" and cfg.train.devices != 1:
-        raise ConfigError(
-            f"train.devices must be 1 with env.engine = 'mujoco', got {cfg.train.devices}: C "
-            "MuJoCo steps every world on this machine's CPU threads, whatever the devices"
-        )
     if t.batch_size > t.buffer_size:
         raise ConfigError(
             f"td3.batch_size ({t.batch_size}) must not exceed td3.buffer_size ({t.buffer_size})"

@@ -1,10 +1,12 @@
 """The host side of training, shared by every command-line job and benchmark.
 
 Owns: the jitted programs of a trainer (one run, or a sweep's members vmapped in one program,
-either spread over devices), their ahead-of-time compilation, the one chunk loop, the greedy
-evaluation in rounds (it reads only the actor, never the replay buffer), the per-chunk metric
-row and the `eval.json` report, the devices a config asks for, and `restore(run_dir)`, the one
-checkpoint loader (a whole training state to resume, or the policy alone).
+either spread over devices, those of several processes too), their ahead-of-time compilation,
+the one chunk loop, the greedy evaluation in rounds (it reads only the actor, never the replay
+buffer), the per-chunk metric row and the `eval.json` report, the devices a config asks for,
+and `restore(run_dir)`, the one checkpoint loader (a whole training state to resume, or the
+policy alone). Whatever comes back to the host comes through `vicjax.distributed.host`, so
+every process holds the whole result (process 0 writes it).
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ import numpy as np
 
 from vicjax import checkpoint as ckpt
 from vicjax import config as vcfg
-from vicjax import parallel
+from vicjax import distributed, parallel
 from vicjax.td3 import td3_init
 from vicjax.trainer import (
     BIN_NAMES,
@@ -167,6 +169,10 @@ class Programs:
         if members:
             init, chunk, evaluate = jax.vmap(init), jax.vmap(chunk), jax.vmap(evaluate)
             if sharding is not None:
+                # members are independent: each device trains its own share
+                init = parallel.split(init, sharding, 2)
+                chunk = parallel.split(chunk, sharding, 2)
+                evaluate = parallel.split(evaluate, sharding, 4)
                 out = {"out_shardings": sharding}
         self.init = jax.jit(init, **out)
         self.chunk = jax.jit(chunk, donate_argnums=0, **out)
@@ -230,13 +236,31 @@ def programs(spec: TrainSpec, devices: int = 1) -> Programs:
     return _PROGRAMS[key]
 
 
-def device_mesh(spec: TrainSpec, devices: int):
-    """The mesh `train.devices` asks for, or None for one device; refuses what the machine or
-    the batch sizes cannot meet (a ConfigError naming the field)."""
+def devices_for(spec: TrainSpec, devices: int) -> list:
+    """The devices `train.devices` asks for (every process's, after
+    `distributed.initialize`); refuses what the machine or the engine cannot meet (a
+    ConfigError naming the field). The C MuJoCo engine steps a process's worlds on its host's
+    CPU threads, through one pool of host models: a process may give it one device."""
     try:
         found = parallel.resolve(devices)
     except parallel.DeviceError as err:
         raise vcfg.ConfigError(str(err)) from None
+    per_process = max(
+        sum(d.process_index == p for d in found) for p in {d.process_index for d in found}
+    )
+    if spec.env.engine == "mujoco" and per_process > 1:
+        raise vcfg.ConfigError(
+            f"train.devices = {devices} takes {per_process} devices of one process, but "
+            f"env.engine = 'mujoco' steps a process's worlds on its own CPU threads: one "
+            f"device per process (start one process per device: --num-processes)"
+        )
+    return found
+
+
+def device_mesh(spec: TrainSpec, devices: int):
+    """The mesh `train.devices` asks for, or None for one device; refuses what the machine,
+    the engine or the batch sizes cannot meet (a ConfigError naming the field)."""
+    found = devices_for(spec, devices)
     if len(found) == 1:
         return None
     n = len(found)
@@ -262,7 +286,7 @@ def chunks(progs: Programs, ts: TrainState, hyper: Hyper, start: int, stop: int)
     for c in range(start, stop):
         t0 = time.perf_counter()
         ts, stats = progs.chunk(ts, hyper)
-        stats = jax.device_get(stats)
+        stats = distributed.host(stats)
         yield Chunk(c, ts, stats, time.perf_counter() - t0)
 
 
@@ -291,7 +315,7 @@ def rounds(progs: Programs, actor, hyper: Hyper, key, n: int, pol: Policy | None
         members = None
     if pol is None:
         pol = policy(progs, Policy.LEARNED, members=members)
-    return [jax.device_get(progs.evaluate(actor, k, hyper, pol)) for k in keys]
+    return [distributed.host(progs.evaluate(actor, k, hyper, pol)) for k in keys]
 
 
 def episodes(progs: Programs, actor, hyper: Hyper, key, n: int, pol: Policy | None = None):

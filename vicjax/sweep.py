@@ -154,10 +154,7 @@ def prepare(members: list[Member], env=None) -> Group:
     if len({program_key(m.config) for m in members}) != 1:
         raise ValueError("a group's members must share one program key")  # pragma: no cover
     cfg = members[0].config
-    try:
-        devices = parallel.resolve(cfg.train.devices)
-    except parallel.DeviceError as err:
-        raise vcfg.ConfigError(str(err)) from None
+    devices = runner.devices_for(cfg.spec(), cfg.train.devices)
     stacked = members + [members[-1]] * (parallel.padded(len(members), len(devices)) - len(members))
     run_keys = [runner.run_keys(m.seed) for m in stacked]
     hyper = _stack([m.config.hyper() for m in stacked])

@@ -25,6 +25,7 @@ import jax
 import jax.numpy as jnp
 
 from vicjax import env as vic_env
+from vicjax import parallel
 from vicjax.replay import ReplayState, Transition, replay_add, replay_init, replay_sample
 from vicjax.td3 import (
     TD3Config,
@@ -379,7 +380,11 @@ class Trainer:
 
 
 def make_trainer(spec: TrainSpec, env: Any = None, batch_sharding: Any = None) -> Trainer:
-    """The program for `spec`; `env` defaults to the UR5 environment of `spec.env`."""
+    """The program for `spec`; `env` defaults to the UR5 environment of `spec.env`. With a
+    `batch_sharding` the environments are spread the same way (each device steps its own:
+    `parallel.SplitEnv`) and every sampled TD3 batch too."""
     if env is None:
         env = vic_env.UR5Env.create(spec.env)
+    if batch_sharding is not None:
+        env = parallel.SplitEnv(env, batch_sharding)
     return Trainer(spec=spec, env=env, batch_sharding=batch_sharding)

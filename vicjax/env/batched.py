@@ -38,17 +38,18 @@ class Environment:
         """step_env, then the time limit (truncated at episode_steps unless terminated), then
         finished environments start their next episode; reward, terminated, truncated,
         final_obs and metrics still describe the step just taken."""
-        self._check_action(action)
+        self._check_action(state, action)
         return jax.vmap(self._step_and_reset, in_axes=(0, 0, None))(state, action, params)
 
     def transition(self, state, action: jax.Array, params):
         """Batched step_env: no time limit, no reset (evaluation rollouts freeze finished
         environments themselves)."""
-        self._check_action(action)
+        self._check_action(state, action)
         return jax.vmap(self.step_env, in_axes=(0, 0, None))(state, action, params)
 
-    def _check_action(self, action):
-        want = (self.cfg.num_envs, self.cfg.act_dim)
+    def _check_action(self, state, action):
+        # the state's own batch: a device's share of num_envs when the batch is spread
+        want = (state.t.shape[0], self.cfg.act_dim)
         if action.shape != want:
             raise ValueError(f"action must have shape {want}, got {action.shape}")
 
