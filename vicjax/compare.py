@@ -33,8 +33,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from vicjax import distributed, runner
 from vicjax import dynamics as dyn
-from vicjax import runner
 from vicjax.runner import Programs
 from vicjax.trainer import BIN_NAMES, MASS_BINS, Hyper, Policy, mass_bins
 
@@ -100,6 +100,7 @@ def compare(progs: Programs, actor, hyper: Hyper, key, n: int, levels: int) -> d
     if not progs.members:
         raise ValueError("compare needs a member-vmapped program (a sweep group)")
     m = jax.tree.leaves(hyper)[0].shape[0]
+    hyper = distributed.host(hyper)  # (spread over devices or processes: the host's values)
     check_shared_env(hyper, m)
     shared = jnp.broadcast_to(key, (m, *key.shape))
     act_dim = progs.spec.td3.act_dim
@@ -114,7 +115,7 @@ def compare(progs: Programs, actor, hyper: Hyper, key, n: int, levels: int) -> d
     mass = np.asarray(learned_end.mass[0], np.float64)  # the same episodes in every slot
 
     # the rest run under member 0's environment with a per-slot controller
-    ref = jax.tree.map(lambda x: jnp.broadcast_to(x[0], x.shape), hyper)
+    ref = jax.tree.map(lambda x: np.broadcast_to(np.asarray(x)[0], np.shape(x)), hyper)
     vic, fixed = dyn.CONTROLLERS.index("vic"), dyn.CONTROLLERS.index("fixed")
     actions = grid_actions(levels, 0.0 if progs.spec.env.law == "thesis_code" else -1.0)
     jobs = [(vic, Policy.CONSTANT, a) for a in actions]
@@ -123,11 +124,11 @@ def compare(progs: Programs, actor, hyper: Hyper, key, n: int, levels: int) -> d
     for start in range(0, len(jobs), m):
         batch = jobs[start : start + m]
         batch = batch + [batch[-1]] * (m - len(batch))  # idle slots repeat the last job
-        ctrl = jnp.asarray([j[0] for j in batch], jnp.int32)
+        ctrl = np.asarray([j[0] for j in batch], np.int32)
         h = ref._replace(env=ref.env._replace(controller=ctrl))
         pol = Policy(
-            jnp.asarray([j[1] for j in batch], jnp.int32),
-            jnp.asarray(np.stack([j[2] for j in batch]), jnp.float32),
+            np.asarray([j[1] for j in batch], np.int32),
+            np.asarray(np.stack([j[2] for j in batch]), np.float32),
         )
         end, _, _ = _rounds(progs, actor, h, shared, n, pol)
         out = _outcome(end)
@@ -152,7 +153,7 @@ def compare(progs: Programs, actor, hyper: Hyper, key, n: int, levels: int) -> d
             oracle_bins.append({"mass_kg": [float(edges[b]), float(edges[b + 1])], "constant": i})
     oracle_out = {k: v[oracle_idx, np.arange(len(mass))] for k, v in grid.items()}
 
-    law = jax.device_get(ref.env.law)
+    law = ref.env.law
     lo, hi = np.asarray(law.k_low)[0], np.asarray(law.k_high)[0]
     k_grid = np.asarray(dyn.action_to_stiffness(actions, lo, hi))  # N/m (thesis_text)
     if progs.spec.env.law == "thesis_code":

@@ -41,6 +41,9 @@ class Processes:
         return self.index == 0
 
 
+ONE = Processes()  # a job of one process
+
+
 def add_arguments(ap: argparse.ArgumentParser) -> None:
     g = ap.add_argument_group("several processes (JAX's multi-process runtime)")
     g.add_argument("--coordinator", metavar="HOST:PORT", help="process 0's address and port")
@@ -91,7 +94,7 @@ def initialize(args) -> Processes:
     through gloo. Must run before anything touches a JAX device."""
     check(args)
     if not wanted(args):
-        return Processes()
+        return ONE
     if jax.config.jax_platforms in (None, "", "cpu"):
         jax.config.update("jax_cpu_collectives_implementation", "gloo")
     kwargs = dict(heartbeat_timeout_seconds=HEARTBEAT_S, initialization_timeout=INIT_TIMEOUT_S)

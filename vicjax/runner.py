@@ -182,6 +182,13 @@ class Programs:
     def spec(self) -> TrainSpec:
         return self.trainer.spec
 
+    def put(self, tree):
+        """Host values (a sweep's stacked inputs) on the programs' member sharding, as every
+        process holds them; unchanged without one or for one run."""
+        if self.sharding is None or not self.members:
+            return tree
+        return jax.device_put(tree, self.sharding)
+
     def place(self, ts: TrainState) -> TrainState:
         """A single run's state laid out over its mesh: environments split, the learner
         replicated (unchanged without a mesh, and for sweeps, whose outputs are placed)."""
@@ -307,6 +314,7 @@ def rounds(progs: Programs, actor, hyper: Hyper, key, n: int, pol: Policy | None
     num_envs until at least `n` episodes are counted, each on the host; the same key gives
     every policy the same episodes. For a sweep, `key` is one key per member."""
     count = math.ceil(n / progs.spec.num_envs)
+    key = distributed.host(key)  # split here (keys are small), placed with the programs' sharding
     if progs.members:
         keys = jax.vmap(lambda k: jax.random.split(k, count), out_axes=1)(key)
         members = key.shape[0]
@@ -315,7 +323,8 @@ def rounds(progs: Programs, actor, hyper: Hyper, key, n: int, pol: Policy | None
         members = None
     if pol is None:
         pol = policy(progs, Policy.LEARNED, members=members)
-    return [distributed.host(progs.evaluate(actor, k, hyper, pol)) for k in keys]
+    actor, hyper, pol = progs.put((actor, hyper, pol))
+    return [distributed.host(progs.evaluate(actor, progs.put(k), hyper, pol)) for k in keys]
 
 
 def episodes(progs: Programs, actor, hyper: Hyper, key, n: int, pol: Policy | None = None):

@@ -10,7 +10,12 @@ into programs that compile side by side. DIR gets `summary.csv` (one row per mem
 per-member metrics, and learning-curve plots with 95% confidence bands over seeds. After each
 program DIR holds what is done so far; `--resume` skips every program whose members are all
 there with the same resolved config, so a sweep cut off by a time limit goes on where it
-stopped.
+stopped. Each member's final policy is saved as a run folder (`members/member_NNN/`) that
+`python -m vicjax.evaluate` judges, on either engine.
+
+Over several processes (`--coordinator HOST:PORT --num-processes N --process-id I`, or
+`--cluster auto`; `vicjax.distributed`) the members are spread over every process's devices
+(`train.devices` counts them all), each process trains its own share, and process 0 writes DIR.
 """
 
 from __future__ import annotations
@@ -30,7 +35,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vicjax import compare, parallel, plots, runner
+from vicjax import compare, distributed, parallel, plots, runner
 from vicjax import config as vcfg
 from vicjax.trainer import Hyper, make_trainer
 
@@ -190,12 +195,13 @@ def run_group(
     for c in runner.chunks(progs, ts, g.hyper, 0, total):
         ts = c.state
         wall = time.perf_counter() - t0
+        iterations = distributed.host(ts.iteration)  # (members may live on other processes)
         for i in range(len(g.members)):
             rows[i].append(
                 runner.chunk_row(
                     runner.member(c.stats, i),
                     chunk=c.index,
-                    iteration=int(ts.iteration[i]),
+                    iteration=int(iterations[i]),
                     spec=spec,
                     wall_s=wall,
                     seconds=c.seconds,
@@ -351,51 +357,51 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=None)
     ap.add_argument("--compile-threads", type=int, default=4, help="programs compiled side by side")
     ap.add_argument("--resume", action="store_true", help="keep the programs already done in --out")
+    distributed.add_arguments(ap)
     args = ap.parse_args(argv)
     try:
+        procs = distributed.initialize(args)
         cfg = vcfg.load(args.config, args.set)
         members = expand(cfg)
-    except vcfg.ConfigError as err:
+        groups = [prepare(g) for g in group(members)]
+    except (vcfg.ConfigError, distributed.UsageError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    writer = procs.writer  # process 0 writes every file; every process computes
+    say = (lambda *a: print(*a, flush=True)) if writer else (lambda *a: None)
     out = Path(args.out) if args.out else Path("runs") / Path(args.config).stem
     swept = swept_keys(cfg)
-    try:
-        groups = [prepare(g) for g in group(members)]
-    except vcfg.ConfigError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    print(f"{len(members)} members in {len(groups)} program(s)", flush=True)
+    say(f"{len(members)} members in {len(groups)} program(s)")
     all_rows: dict[int, list[dict]] = load_done(out, members) if args.resume else {}
     kept = [g for g in groups if not all(m.index in all_rows for m in g.members)]
     if len(kept) < len(groups):
-        print(f"resuming: {len(groups) - len(kept)} program(s) already done in {out}", flush=True)
+        say(f"resuming: {len(groups) - len(kept)} program(s) already done in {out}")
     groups = kept
     # the walls of the calls before this one, so sweep.json sums the whole sweep's
     before = json.loads((out / "sweep.json").read_text()) if all_rows else {}
     wall0, compile0 = before.get("wall_s", 0.0), before.get("compile_wall_s", 0.0)
     for gi, g in enumerate(groups):
         if g.padding:
-            print(
+            say(
                 f"program {gi + 1}: {len(g.members)} members padded to "
                 f"{len(g.members) + g.padding} for train.devices (the last member repeated; "
-                "the repeats are dropped from the outputs)",
-                flush=True,
+                "the repeats are dropped from the outputs)"
             )
     t0 = time.perf_counter()
     with ThreadPoolExecutor(max(1, min(len(groups), args.compile_threads))) as pool:
         compiled = list(pool.map(compile_group, groups))
-    print(f"compiled {len(groups)} program(s) in {time.perf_counter() - t0:.0f} s", flush=True)
+    say(f"compiled {len(groups)} program(s) in {time.perf_counter() - t0:.0f} s")
     compile_wall = compile0 + time.perf_counter() - t0
     for gi, (g, c) in enumerate(zip(groups, compiled, strict=True)):
-        print(f"program {gi + 1}/{len(groups)}: {len(g.members)} members", flush=True)
-        group_rows, comparison, actors = run_group(g, compiled=c)
+        say(f"program {gi + 1}/{len(groups)}: {len(g.members)} members")
+        group_rows, comparison, actors = run_group(g, log=say, compiled=c)
+        actors = distributed.host(actors)
         for i, (m, r) in enumerate(zip(g.members, group_rows, strict=True)):
             all_rows[m.index] = r
-            # the member's final policy, a run folder `vicjax.evaluate` reads (either engine)
-            meta = {"iteration": r[-1]["iteration"], "chunk": r[-1]["chunk"], "seed": m.seed}
-            runner.save_policy(out / policy_dir(m), m.config, runner.member(actors, i), meta)
-        if comparison is not None:
+            if writer:  # the member's final policy, a run folder `vicjax.evaluate` reads
+                meta = {"iteration": r[-1]["iteration"], "chunk": r[-1]["chunk"], "seed": m.seed}
+                runner.save_policy(out / policy_dir(m), m.config, runner.member(actors, i), meta)
+        if comparison is not None and writer:
             out.mkdir(parents=True, exist_ok=True)
             comparison["member_index"] = [m.index for m in g.members]
             comparison["member_values"] = [{"seed": m.seed, **m.values} for m in g.members]
@@ -407,17 +413,19 @@ def main(argv=None) -> int:
                 out / f"stiffness_by_mass_{g.members[0].index:03d}.png",
                 g.progs.spec.env.period,
             )
-            print(compare.table(comparison), flush=True)
-        # what is done so far survives an interrupted sweep
-        done = [m for m in members if m.index in all_rows]
-        rows_done = [all_rows[m.index] for m in done]
-        write_outputs(out, done, rows_done, swept, wall0 + time.perf_counter() - t0, compile_wall)
+            say(compare.table(comparison))
+        if writer:  # what is done so far survives an interrupted sweep
+            done = [m for m in members if m.index in all_rows]
+            rows_done = [all_rows[m.index] for m in done]
+            wall = wall0 + time.perf_counter() - t0
+            write_outputs(out, done, rows_done, swept, wall, compile_wall)
     wall = wall0 + time.perf_counter() - t0
     rows = [all_rows[m.index] for m in members]
-    write_outputs(out, members, rows, swept, wall, compile_wall)
-    (out / "config.toml").write_text(vcfg.to_toml(cfg))
-    plots.sweep_curves(out, members, rows, swept)
-    print(f"wrote {out / 'summary.csv'} ({len(members)} members, {wall:.1f} s)")
+    if writer:
+        write_outputs(out, members, rows, swept, wall, compile_wall)
+        (out / "config.toml").write_text(vcfg.to_toml(cfg))
+        plots.sweep_curves(out, members, rows, swept)
+    say(f"wrote {out / 'summary.csv'} ({len(members)} members, {wall:.1f} s)")
     return 0
 
 

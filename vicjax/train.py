@@ -1,4 +1,5 @@
-"""`python -m vicjax.train --config PATH [--set section.key=value ...] [--out DIR] [--resume]`
+"""`python -m vicjax.train --config PATH [--set section.key=value ...] [--out DIR] [--resume]
+[--coordinator HOST:PORT --num-processes N --process-id I | --cluster auto]`
 
 The thin command line around `vicjax.runner`: it validates the config before anything
 compiles, writes the resolved `config.toml`, says when it compiles and how long that took,
@@ -8,6 +9,11 @@ everything needed to continue, resumes from the last one with `--resume`, and en
 greedy evaluation in `eval.json` and the run's learning curves in `curves.png` (redrawn from
 the whole `metrics.csv` after a resume). Bad input (config, overrides, checkpoint) exits with
 status 2 and one line naming it.
+
+Over several processes (`vicjax.distributed`: one per host, or per device of the C MuJoCo
+engine) every process runs the same program on its share of the environments (`train.devices`
+counts every process's devices) and process 0 alone writes the run folder, which the others
+read from the same path to `--resume` (a filesystem all hosts share).
 """
 
 from __future__ import annotations
@@ -25,7 +31,7 @@ import jax
 
 from vicjax import checkpoint as ckpt
 from vicjax import config as vcfg
-from vicjax import plots, runner
+from vicjax import distributed, plots, runner
 from vicjax.tb import SummaryWriter
 
 
@@ -62,12 +68,15 @@ def parse_args(argv):
     )
     ap.add_argument("--out", default=None, help="run folder (default: runs/<config name>)")
     ap.add_argument("--resume", action="store_true", help="continue from DIR's last checkpoint")
+    distributed.add_arguments(ap)
     return ap.parse_args(argv)
 
 
-def prepare(args) -> tuple[vcfg.Config, Path, bool]:
+def prepare(args, writer: bool = True) -> tuple[vcfg.Config, Path, bool]:
     """Everything that can fail on bad input, before anything is written or compiled:
-    (config, run folder, whether a checkpoint exists to resume from)."""
+    (config, run folder, whether a checkpoint exists to resume from). Only the writer asks
+    whether a fresh run's folder is free (the others never write, and would see the writer's
+    first files)."""
     cfg = vcfg.load(args.config, args.set)
     runner.device_mesh(cfg.spec(), cfg.train.devices)
     out = Path(args.out) if args.out else Path("runs") / Path(args.config).stem
@@ -87,13 +96,21 @@ def prepare(args) -> tuple[vcfg.Config, Path, bool]:
         if path.exists():
             ckpt.read_meta(path)
         return cfg, out, path.exists()
-    if (out / "config.toml").exists() or path.exists():
+    if writer and ((out / "config.toml").exists() or path.exists()):
         raise UsageError(f"{out} already holds a run: pass --resume, or choose another --out")
     return cfg, out, False
 
 
-def run(cfg: vcfg.Config, out: Path, resume: bool, quiet: bool = False) -> dict:
-    log = (lambda *a: None) if quiet else (lambda *a: print(*a, flush=True))
+def run(
+    cfg: vcfg.Config,
+    out: Path,
+    resume: bool,
+    quiet: bool = False,
+    procs: distributed.Processes = distributed.ONE,
+) -> dict:
+    """Trains, checkpoints and evaluates; every process computes, `procs.writer` writes."""
+    writer = procs.writer
+    log = (lambda *a: None) if quiet or not writer else (lambda *a: print(*a, flush=True))
     spec, hyper = cfg.spec(), cfg.hyper()
     progs = runner.programs(spec, cfg.train.devices)
     total = runner.n_chunks(spec, cfg.train.iterations)
@@ -108,18 +125,19 @@ def run(cfg: vcfg.Config, out: Path, resume: bool, quiet: bool = False) -> dict:
         ts, start, wall_offset = progs.init(k_init, hyper), 0, 0.0
     ts = progs.place(ts)
 
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "config.toml").write_text(vcfg.to_toml(cfg))
     metrics_path = out / "metrics.csv"
-    rows = []
-    if resume and metrics_path.exists():
-        with open(metrics_path, newline="") as f:
-            rows = [r for r in csv.DictReader(f) if int(r["chunk"]) < start]
-    with open(metrics_path, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=runner.METRIC_COLUMNS)
-        w.writeheader()
-        w.writerows(rows)
-    tb = SummaryWriter(out / "tb")
+    if writer:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "config.toml").write_text(vcfg.to_toml(cfg))
+        rows = []
+        if resume and metrics_path.exists():
+            with open(metrics_path, newline="") as f:
+                rows = [r for r in csv.DictReader(f) if int(r["chunk"]) < start]
+        with open(metrics_path, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=runner.METRIC_COLUMNS)
+            w.writeheader()
+            w.writerows(rows)
+        tb = SummaryWriter(out / "tb")
 
     log(f"compiling the training program ({spec.num_envs} environments) ...")
     t0 = time.perf_counter()
@@ -139,18 +157,21 @@ def run(cfg: vcfg.Config, out: Path, resume: bool, quiet: bool = False) -> dict:
             wall_s=wall_offset + (time.perf_counter() - t_start),
             seconds=c.seconds,
         )
-        with open(metrics_path, "a", newline="") as f:
-            csv.DictWriter(f, fieldnames=runner.METRIC_COLUMNS).writerow(
-                {k: row[k] for k in runner.METRIC_COLUMNS}
-            )
-        cols = runner.METRIC_COLUMNS[4:]
-        tb.scalars(row["env_steps"], {k: row[k] for k in cols if math.isfinite(row[k])})
+        if writer:
+            with open(metrics_path, "a", newline="") as f:
+                csv.DictWriter(f, fieldnames=runner.METRIC_COLUMNS).writerow(
+                    {k: row[k] for k in runner.METRIC_COLUMNS}
+                )
+            cols = runner.METRIC_COLUMNS[4:]
+            tb.scalars(row["env_steps"], {k: row[k] for k in cols if math.isfinite(row[k])})
         done = c.index + 1 - start
         eta = (time.perf_counter() - t_loop) / done * (total - c.index - 1)
         log(_progress(c.index + 1, total, row, eta))
         if (c.index + 1) % cfg.train.checkpoint_every == 0 or c.index + 1 == total:
             meta = {"chunk": c.index, "iteration": it, "wall_s": row["wall_s"]}
-            ckpt.save(runner.checkpoint_path(out), ts, {**meta, "seed": cfg.train.seed})
+            state = distributed.host(ts)  # every process takes part in gathering it
+            if writer:
+                ckpt.save(runner.checkpoint_path(out), state, {**meta, "seed": cfg.train.seed})
     train_s = time.perf_counter() - t_loop
 
     t_eval = time.perf_counter()
@@ -169,9 +190,10 @@ def run(cfg: vcfg.Config, out: Path, resume: bool, quiet: bool = False) -> dict:
         eval_s=time.perf_counter() - t_eval,
         device=str(jax.devices()[0].device_kind),
     )
-    (out / "eval.json").write_text(json.dumps(result, indent=2) + "\n")
-    with open(metrics_path, newline="") as f:
-        plots.training_curves(list(csv.DictReader(f)), out / "curves.png")
+    if writer:
+        (out / "eval.json").write_text(json.dumps(result, indent=2) + "\n")
+        with open(metrics_path, newline="") as f:
+            plots.training_curves(list(csv.DictReader(f)), out / "curves.png")
     if "baselines" in result:
         b = result["baselines"]
         log(
@@ -193,9 +215,10 @@ def run(cfg: vcfg.Config, out: Path, resume: bool, quiet: bool = False) -> dict:
 def main(argv=None) -> int:
     args = parse_args(argv)
     try:
-        cfg, out, resume = prepare(args)
-        run(cfg, out, resume)
-    except (vcfg.ConfigError, ckpt.CheckpointError, UsageError) as err:
+        procs = distributed.initialize(args)
+        cfg, out, resume = prepare(args, procs.writer)
+        run(cfg, out, resume, procs=procs)
+    except (vcfg.ConfigError, ckpt.CheckpointError, UsageError, distributed.UsageError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     return 0

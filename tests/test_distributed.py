@@ -1,0 +1,177 @@
+"""Several processes as one job (JAX's multi-process runtime, gloo between CPU processes), on
+this machine: local processes stand in for hosts.
+
+- Two processes of two CPU devices each train a sweep and a run as one process with four
+  devices does (tests/_multiprocess_check.py, the fake environment): the sweep's summary and
+  every member's metrics equal, the run's statistics within 1e-5 relative and its parameters
+  within 1e-5 (the gradients' all-reduce adds the same four shares in another order: float32
+  reassociation, measured 3e-7).
+- `python -m vicjax.sweep` over two processes on the C MuJoCo engine (one device each: each
+  process steps its own members' worlds on its own threads) writes the summary one process
+  writes alone, to 1e-6 relative (measured: one value of 25 x 4 differs, in its last float32
+  bit: a sum over episodes that XLA reduces in another order for a batch of 2 members than of
+  4).
+- A process that dies ends the other, non-zero, within 60 s (JAX's heartbeat, 15 s here).
+"""
+
+import csv
+import json
+import math
+import os
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SMOKE_SWEEP = ROOT / "experiments" / "smoke_sweep.toml"
+
+pytestmark = pytest.mark.xdist_group("distributed")  # one worker: the processes share ports
+
+
+def _port() -> int:
+    with socket.socket() as s:
+        s.bind(("localhost", 0))
+        return s.getsockname()[1]
+
+
+def _env():
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), str(ROOT / "tests"), env.get("PYTHONPATH", "")])
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def _spawn(args, **kw):
+    return subprocess.Popen(
+        [sys.executable, *map(str, args)], cwd=ROOT, env=_env(), text=True,
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, **kw,
+    )  # fmt: skip
+
+
+def _same_numbers(a: dict, b: dict, rel: float, skip=()):
+    for k in a:
+        if k in skip:
+            continue
+        try:
+            x, y = float(a[k]), float(b[k])
+        except (TypeError, ValueError):
+            assert a[k] == b[k], k
+            continue
+        assert (math.isnan(x) and math.isnan(y)) or abs(x - y) <= rel * max(abs(x), 1e-12), (
+            k, x, y,
+        )  # fmt: skip
+
+
+def _csv(path):
+    with open(path) as f:
+        return list(csv.DictReader(f))
+
+
+def _finish(procs, timeout=600):
+    outs = [p.communicate(timeout=timeout)[0] for p in procs]
+    for p, out in zip(procs, outs, strict=True):
+        assert p.returncode == 0, out[-4000:]
+    return outs
+
+
+def test_two_processes_of_two_devices_train_as_one_process_of_four(tmp_path):
+    """Catches members or environments split differently over processes than over devices,
+    results gathered from one process only (the other's members missing or zero), and a
+    second process writing (or the writer not writing) the outputs. The sweep's members
+    never talk to each other, so their results are exactly equal; the run's gradients are
+    averaged over processes by gloo."""
+    check = ROOT / "tests" / "_multiprocess_check.py"
+    one, two = tmp_path / "one", tmp_path / "two"
+    port = _port()
+    jobs = [_spawn([check, SMOKE_SWEEP, one, 0, 1, 0])]
+    jobs += [_spawn([check, SMOKE_SWEEP, two, i, 2, port]) for i in (0, 1)]
+    outs = _finish(jobs)
+    assert '"process": 1, "of": 2' in outs[2]
+    assert (one / "summary.csv").read_text() == (two / "summary.csv").read_text()
+    for f in sorted((one / "members").glob("member_*.csv")):
+        a, b = f.read_text().splitlines(), (two / "members" / f.name).read_text().splitlines()
+        head = a[0].split(",")
+        keep = [i for i, k in enumerate(head) if k not in ("wall_s", "env_steps_per_s")]
+        for ra, rb in zip(a[1:], b[1:], strict=True):
+            assert [ra.split(",")[i] for i in keep] == [rb.split(",")[i] for i in keep], f.name
+    _same_numbers(
+        json.loads((one / "run.json").read_text()), json.loads((two / "run.json").read_text()), 1e-5
+    )
+    for name in ("actors", "critic"):
+        a, b = np.load(one / f"{name}.npz"), np.load(two / f"{name}.npz")
+        for k in a.files:
+            np.testing.assert_allclose(a[k], b[k], rtol=0, atol=1e-5, err_msg=name)
+
+
+def _sweep(out, *extra):
+    return [
+        "-m", "vicjax.sweep", "--config", SMOKE_SWEEP, "--out", out, "--set",
+        "train.iterations=10", *extra,
+    ]  # fmt: skip
+
+
+def test_a_two_process_sweep_on_the_c_engine_writes_what_one_process_writes(tmp_path):
+    """The C MuJoCo engine over two processes (one device each, members spread over them):
+    each process steps its own members' worlds, process 0 gathers and writes. Catches a
+    process stepping another's worlds (or none), and members lost in the gathering."""
+    port = _port()
+    alone = _spawn(_sweep(tmp_path / "one"))
+    pair = [
+        _spawn(
+            _sweep(
+                tmp_path / "two",
+                "--set",
+                "train.devices=2",
+                "--coordinator",
+                f"localhost:{port}",
+                "--num-processes",
+                2,
+                "--process-id",
+                i,
+            )
+        )  # fmt: skip
+        for i in (0, 1)
+    ]
+    outs = _finish([alone, *pair])
+    assert "process 1 of 2: 1 local of 2 devices" in outs[2]
+    assert "wrote" not in outs[2]  # process 1 writes nothing
+    alone_rows, pair_rows = (_csv(tmp_path / d / "summary.csv") for d in ("one", "two"))
+    assert len(alone_rows) == len(pair_rows) == 4
+    for a, b in zip(alone_rows, pair_rows, strict=True):
+        _same_numbers(a, b, 1e-6)
+    assert len(list((tmp_path / "two" / "members").glob("member_*/checkpoints/last.npz"))) == 4
+
+
+def test_a_process_that_dies_ends_the_other_within_a_minute(tmp_path):
+    """Process 1 is killed in the middle of a sweep; process 0 must not wait for it in a
+    collective forever: it ends non-zero within 60 s, saying another process died. Catches a
+    job that hangs when one of its hosts fails."""
+    port = _port()
+    args = [
+        "--set", "train.devices=2", "--set", "train.iterations=100000",
+        "--coordinator", f"localhost:{port}", "--num-processes", 2,
+    ]  # fmt: skip
+    p0 = _spawn([*_sweep(tmp_path / "run", *args), "--process-id", 0])
+    p1 = _spawn([*_sweep(tmp_path / "run", *args), "--process-id", 1])
+    seen = []
+    for line in p0.stdout:  # until training is under way
+        seen.append(line)
+        if "chunk 1/" in line:
+            break
+    assert p0.poll() is None, "".join(seen)
+    p1.kill()
+    t0 = time.perf_counter()
+    try:
+        rest = p0.communicate(timeout=60)[0]
+    except subprocess.TimeoutExpired:
+        p0.kill()
+        pytest.fail("process 0 still waits 60 s after process 1 died")
+    p1.communicate()
+    assert p0.returncode != 0
+    assert time.perf_counter() - t0 < 60
+    assert "another task died" in rest
