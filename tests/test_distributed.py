@@ -18,6 +18,7 @@ import csv
 import json
 import math
 import os
+import re
 import socket
 import subprocess
 import sys
@@ -77,6 +78,25 @@ def _finish(procs, timeout=600):
     for p, out in zip(procs, outs, strict=True):
         assert p.returncode == 0, out[-4000:]
     return outs
+
+
+@pytest.mark.parametrize(
+    "flags, match",
+    [
+        (["--num-processes", "2"], "go together"),
+        (["--coordinator", "h:1", "--num-processes", "2", "--process-id", "2"], r"\[0, 1\]"),
+        (["--coordinator", "host", "--num-processes", "1", "--process-id", "0"], "HOST:PORT"),
+        (["--cluster", "auto", "--process-id", "0"], "no other flag"),
+    ],
+)
+def test_inconsistent_process_flags_exit_2_naming_them(flags, match, capsys):
+    """Checked before anything starts (no coordinator is contacted). Catches a job whose
+    processes would wait for a peer that can never join."""
+    from vicjax import train
+
+    assert train.main(["--config", str(ROOT / "experiments" / "smoke.toml"), *flags]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and re.search(match, err[0]), err
 
 
 def test_two_processes_of_two_devices_train_as_one_process_of_four(tmp_path):

@@ -51,8 +51,9 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     g.add_argument("--process-id", type=int, metavar="I", help="0 .. N-1; process 0 writes")
     g.add_argument(
         "--cluster",
-        choices=("auto", "slurm", "mpi"),
-        help="take the processes from the scheduler's variables (JAX's cluster detection)",
+        choices=("auto", "slurm", "ompi"),
+        help="take the processes from the scheduler's variables (JAX's cluster detection: "
+        "auto tries each it knows, SLURM's and Open MPI's among them)",
     )
 
 
