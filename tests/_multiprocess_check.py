@@ -2,8 +2,8 @@
 four members and a training run of eight environments, each spread over every process's
 devices (two CPU devices a process here, gloo between the processes), on the fake environment
 (tests/fakes.py: the trainer's state, members, batches and collectives are what is spread).
-Process 0 writes the sweep's summary and members (`sweep.write_outputs`) and the run's final
-parameters to OUT; the test compares them with those of one process holding all four devices.
+Process 0 writes the sweep's summary and members (`sweep.write_outputs`) and the run's last
+chunk statistics, greedy evaluation and final parameters to OUT; the test compares them with those of one process holding all four devices.
 
     python _multiprocess_check.py SMOKE_SWEEP OUT PROCESS_ID NUM_PROCESSES PORT
     (NUM_PROCESSES 1: no coordinator, four devices in this one process)
@@ -56,6 +56,8 @@ ts = progs.place(progs.init(runner.run_keys(0)[0], run_cfg.hyper()))
 for c in runner.chunks(progs, ts, run_cfg.hyper(), 0, 2):
     ts = c.state
 run_stats = runner.summarise(c.stats)
+evaluation = runner.summarise(runner.evaluate(progs, ts.td3.actor, run_cfg.hyper(), ts.key, 16))
+run_stats.update({f"eval_{k}": v for k, v in evaluation.items()})
 critic = distributed.host(ts.td3.critic1)
 
 if procs.writer:

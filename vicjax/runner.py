@@ -11,6 +11,7 @@ every process holds the whole result (process 0 writes it).
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import itertools
 import math
@@ -189,15 +190,25 @@ class Programs:
             return tree
         return jax.device_put(tree, self.sharding)
 
-    def place(self, ts: TrainState) -> TrainState:
-        """A single run's state laid out over its mesh: environments split, the learner
-        replicated (unchanged without a mesh, and for sweeps, whose outputs are placed)."""
+    def layout(self, ts: TrainState):
+        """The shardings of a training state (a pytree like `ts`), or None without a mesh: a
+        sweep's members all split; a single run's environments split, its learner
+        replicated."""
         split = self.sharding
-        if split is None or self.members:
-            return ts
+        if split is None:
+            return None
+        if self.members:
+            return jax.tree.map(lambda _: split, ts)
         rep = parallel.replicated(split.mesh)
-        learner = jax.device_put(ts._replace(env=None), rep)
-        return learner._replace(env=jax.device_put(ts.env, split))
+        learner = jax.tree.map(lambda _: rep, ts._replace(env=None))
+        return learner._replace(env=jax.tree.map(lambda _: split, ts.env))
+
+    def place(self, ts: TrainState) -> TrainState:
+        """A single run's state laid out over its mesh (unchanged without a mesh, and for
+        sweeps, whose outputs are placed)."""
+        if self.sharding is None or self.members:
+            return ts
+        return jax.device_put(ts, self.layout(ts))
 
     def compile(self, key, hyper: Hyper) -> Programs:
         """These programs compiled ahead of time for (key, hyper)'s shapes (no execution),
@@ -215,8 +226,9 @@ class Programs:
         ts = jax.eval_shape(self.init, key, hyper)
         if self.sharding is not None:
             ts = jax.tree.map(
-                lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=self.sharding), ts
-            )
+                lambda x, s: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=s),
+                ts, self.layout(ts),
+            )  # fmt: skip
         new = object.__new__(Programs)
         new.__dict__.update(self.__dict__)
         new.init = self.init.lower(key, hyper).compile()
@@ -252,9 +264,7 @@ def devices_for(spec: TrainSpec, devices: int) -> list:
         found = parallel.resolve(devices)
     except parallel.DeviceError as err:
         raise vcfg.ConfigError(str(err)) from None
-    per_process = max(
-        sum(d.process_index == p for d in found) for p in {d.process_index for d in found}
-    )
+    per_process = max(collections.Counter(d.process_index for d in found).values())
     if spec.env.engine == "mujoco" and per_process > 1:
         raise vcfg.ConfigError(
             f"train.devices = {devices} takes {per_process} devices of one process, but "
