@@ -3,7 +3,8 @@ four members and a training run of eight environments, each spread over every pr
 devices (two CPU devices a process here, gloo between the processes), on the fake environment
 (tests/fakes.py: the trainer's state, members, batches and collectives are what is spread).
 Process 0 writes the sweep's summary and members (`sweep.write_outputs`) and the run's last
-chunk statistics, greedy evaluation and final parameters to OUT; the test compares them with those of one process holding all four devices.
+chunk statistics, greedy evaluation and final parameters to OUT; the test compares them with
+those of one process holding all four devices.
 
     python _multiprocess_check.py SMOKE_SWEEP OUT PROCESS_ID NUM_PROCESSES PORT
     (NUM_PROCESSES 1: no coordinator, four devices in this one process)
