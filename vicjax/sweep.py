@@ -253,6 +253,8 @@ def run_group(
         rows[i][-1]["eval_held_rate"] = s["held_rate"]
         rows[i][-1]["eval_episode_reward"] = s["episode_reward"]
         rows[i][-1]["eval_final_distance_m"] = s["final_distance_m"]
+        rows[i][-1]["eval_overshoot_m"] = s["overshoot_m"]
+        rows[i][-1]["eval_settle_steps"] = s["settle_steps"]
     return rows, comparison, ts.td3.actor
 
 
@@ -290,6 +292,8 @@ def write_outputs(
             "learning_gain_ci95_low",
             "learning_gain_ci95_high",
             "eval_final_distance_m",
+            "eval_overshoot_m",
+            "eval_settle_steps",
             "eval_episode_reward",
             "eval_best_constant_reward",
             "gain_vs_best_constant",
