@@ -171,3 +171,57 @@ def test_sweep_baselines_per_member_on_the_fake_environment():
         assert last["learning_gain"] == pytest.approx(0.0)
         assert last["eval_best_constant_success_rate"] == last["eval_success_rate"]
         assert last["eval_random_success_rate"] == last["eval_success_rate"]
+
+
+def test_program_cut_off_mid_way_goes_on_from_its_partial_checkpoint(tmp_path):
+    """A program stopped after its second chunk and run again with its partial checkpoint
+    ends with the same rows and the same actors as one run straight through, and the saved
+    state is not taken by a program of other settings. Catches a resume that starts again at
+    chunk 0 (or skips one), drops the rows before the cut, restores the keys of another chunk
+    (the results would differ), or continues from another program's state. On the fake
+    environment (no MuJoCo)."""
+    from fakes import FakeEnv
+
+    sets = ["train.iterations=12", "train.chunk=4", "train.checkpoint_every=1"]
+    cfg = vcfg.load(SMOKE, sets)
+
+    def make(c):
+        members = sweep.expand(c)
+        return [sweep.prepare(m, env=FakeEnv(c.spec().env)) for m in sweep.group(members)][0]
+
+    g = make(cfg)
+    rows_a, _, actor_a = sweep.run_group(g, log=lambda *a: None)
+
+    class Cut(Exception):
+        pass
+
+    def stop_after_two(msg):
+        if msg.startswith("  chunk 2/"):
+            raise Cut
+
+    path = tmp_path / "partial" / "program_000.npz"
+    with pytest.raises(Cut):
+        sweep.run_group(g, log=stop_after_two, partial=path)
+    # the cut came after chunk 2's log line, before its save: the state saved is chunk 1's
+    assert ckpt_meta(path)["chunk"] == 0
+    said = []
+    rows_b, _, actor_b = sweep.run_group(g, log=said.append, partial=path)
+    assert said[0].startswith("  going on from chunk 2/3")
+    assert [len(r) for r in rows_b] == [3] * len(rows_a)
+    for ra, rb in zip(rows_a, rows_b, strict=True):
+        for a, b in zip(ra, rb, strict=True):
+            for k in ("episode_reward", "dist_x", "critic_loss"):
+                assert a[k] == pytest.approx(b[k], rel=1e-6, nan_ok=True), k
+            assert a["iteration"] == b["iteration"]
+            assert np.isfinite(a["critic_loss"])
+    for a, b in zip(jax.tree.leaves(actor_a), jax.tree.leaves(actor_b), strict=True):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-6, atol=1e-7)
+    # another program's settings: its state is not this one's to go on from
+    other = make(vcfg.load(SMOKE, [*sets, "td3.tau=0.0123"]))
+    assert sweep.load_partial(path, other, other.progs) is None
+
+
+def ckpt_meta(path):
+    from vicjax import checkpoint as ckpt
+
+    return ckpt.read_meta(path)

@@ -10,7 +10,10 @@ into programs that compile side by side. DIR gets `summary.csv` (one row per mem
 per-member metrics, and learning-curve plots with 95% confidence bands over seeds. After each
 program DIR holds what is done so far; `--resume` skips every program whose members are all
 there with the same resolved config, so a sweep cut off by a time limit goes on where it
-stopped. Each member's final policy is saved as a run folder (`members/member_NNN/`) that
+stopped. Within a program, every `train.checkpoint_every` chunks the program's whole training
+state (all its members) and its rows so far go to `DIR/partial/program_NNN.npz`, which
+`--resume` continues from, exactly (the keys are in the state), and which is deleted once the
+program's outputs are written: an hour-long program cut off loses at most that many chunks. Each member's final policy is saved as a run folder (`members/member_NNN/`) that
 `python -m vicjax.evaluate` judges, on either engine.
 
 Over several processes (`--coordinator HOST:PORT --num-processes N --process-id I`, or
@@ -35,6 +38,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from vicjax import checkpoint as ckpt
 from vicjax import compare, distributed, parallel, plots, runner
 from vicjax import config as vcfg
 from vicjax.trainer import Hyper, make_trainer
@@ -178,23 +182,59 @@ def compile_group(g: Group) -> runner.Programs:
     return g.progs.compile(g.keys, g.hyper)
 
 
+def partial_path(out: Path, g: Group) -> Path:
+    """Where a program's state in progress is kept (named by its first member)."""
+    return out / "partial" / f"program_{g.members[0].index:03d}.npz"
+
+
+def _partial_configs(g: Group) -> list[str]:
+    return [vcfg.to_toml(m.config) for m in g.members]
+
+
+def load_partial(path: Path, g: Group, progs: runner.Programs):
+    """(state, rows, next chunk, wall so far) from a program's partial checkpoint, or None if
+    there is none or it was written for other members or settings."""
+    if not path.exists():
+        return None
+    template = jax.eval_shape(progs.init, g.keys, g.hyper)
+    try:
+        ts, meta = ckpt.load(path, template)
+    except ckpt.CheckpointError:
+        return None
+    if meta.get("configs") != _partial_configs(g):
+        return None
+    ts = progs.put(jax.tree.map(jnp.asarray, ts))
+    return ts, meta["rows"], int(meta["chunk"]) + 1, float(meta["wall_s"])
+
+
 def run_group(
-    g: Group, log=print, compiled: runner.Programs | None = None
+    g: Group,
+    log=print,
+    compiled: runner.Programs | None = None,
+    partial: Path | None = None,
+    writer: bool = True,
 ) -> tuple[list[list[dict]], dict | None, Any]:
     """Trains every member of one group at once; returns per-member lists of chunk rows, each
     member's greedy evaluation in its last row, the group's comparison (the precision lift's
     `compare.compare` with train.baselines on, else None) and the members' final actors
-    (stacked along a leading member axis)."""
+    (stacked along a leading member axis). With `partial` (a path) the program goes on from
+    the state saved there, if it is this program's, and saves its state there every
+    `train.checkpoint_every` chunks (the writer writes; every process gathers)."""
     progs = compiled or g.progs
     cfg = g.config
     spec = progs.spec
     total = runner.n_chunks(spec, cfg.train.iterations)
     t0 = time.perf_counter()
-    ts = progs.init(g.keys, g.hyper)
-    rows: list[list[dict]] = [[] for _ in g.members]
-    for c in runner.chunks(progs, ts, g.hyper, 0, total):
+    found = load_partial(partial, g, progs) if partial is not None else None
+    if found is not None:
+        ts, rows, start, wall0 = found
+        log(f"  going on from chunk {start + 1}/{total} ({partial})")
+    else:
+        ts, start, wall0 = progs.init(g.keys, g.hyper), 0, 0.0
+        rows = [[] for _ in g.members]
+    for c in runner.chunks(progs, ts, g.hyper, start, total):
         ts = c.state
-        wall = time.perf_counter() - t0
+        wall = wall0 + time.perf_counter() - t0
         iterations = distributed.host(ts.iteration)  # (members may live on other processes)
         for i in range(len(g.members)):
             rows[i].append(
@@ -211,6 +251,13 @@ def run_group(
             f"  chunk {c.index + 1}/{total}: mean success "
             f"{np.nanmean([r[-1]['success_rate'] for r in rows]):.2f}, {wall:.0f} s"
         )
+        last = c.index + 1 == total
+        if partial is not None and not last and (c.index + 1) % cfg.train.checkpoint_every == 0:
+            state = distributed.host(ts)  # every process takes part in gathering it
+            if writer:
+                partial.parent.mkdir(parents=True, exist_ok=True)
+                meta = {"chunk": c.index, "wall_s": wall, "rows": rows}
+                ckpt.save(partial, state, {**meta, "configs": _partial_configs(g)})
     n_eval = cfg.train.eval_episodes
     sums = runner.evaluate(progs, ts.td3.actor, g.hyper, g.eval_keys, n_eval)
     base = comparison = None
@@ -398,7 +445,12 @@ def main(argv=None) -> int:
     compile_wall = compile0 + time.perf_counter() - t0
     for gi, (g, c) in enumerate(zip(groups, compiled, strict=True)):
         say(f"program {gi + 1}/{len(groups)}: {len(g.members)} members")
-        group_rows, comparison, actors = run_group(g, log=say, compiled=c)
+        partial = partial_path(out, g)
+        if not args.resume and writer:
+            partial.unlink(missing_ok=True)
+        group_rows, comparison, actors = run_group(
+            g, log=say, compiled=c, partial=partial, writer=writer
+        )
         actors = distributed.host(actors)
         for i, (m, r) in enumerate(zip(g.members, group_rows, strict=True)):
             all_rows[m.index] = r
@@ -423,6 +475,9 @@ def main(argv=None) -> int:
             rows_done = [all_rows[m.index] for m in done]
             wall = wall0 + time.perf_counter() - t0
             write_outputs(out, done, rows_done, swept, wall, compile_wall)
+            partial.unlink(missing_ok=True)
+            if partial.parent.exists() and not any(partial.parent.iterdir()):
+                partial.parent.rmdir()
     wall = wall0 + time.perf_counter() - t0
     rows = [all_rows[m.index] for m in members]
     if writer:
