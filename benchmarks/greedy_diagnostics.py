@@ -8,6 +8,9 @@ From a run's last checkpoint (actor, twin critics and replay buffer) it measures
 - the greedy action's distribution per axis on states from the replay buffer: a histogram
   over [-1, 1] and the fraction within 0.01 of a bound (a saturated tanh, whose gradient
   vanishes: an actor stuck at K = k_low cannot learn its way back);
+- how saturated the actor's tanh is: the median |u| of its inputs and the fraction of states
+  where tanh'(u) < 0.01 (in float32 it is exactly 0 beyond |u| ~ 9: no gradient reaches the
+  actor there, and Adam cannot scale up a zero);
 - Q along one action axis at a time at those states (the other axes at the greedy action):
   where along each axis the critic's maximum lies against the actor's choice, and the
   Q it says is lost. An actor at a bound with the critic's maximum inside the range is an
@@ -28,7 +31,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from vicjax import runner
-from vicjax.td3 import q_value, td3_act
+from vicjax.nn import mlp_apply
+from vicjax.td3 import q_value
 from vicjax.trainer import Policy
 
 LEVELS = 21
@@ -39,7 +43,8 @@ def action_profile(ts, states: int, key) -> dict:
     data, size = ts.replay.data, int(ts.replay.size)
     idx = jax.random.choice(key, size, (min(states, size),), replace=False)
     obs = jnp.asarray(data.obs)[idx]
-    greedy = td3_act(ts.td3.actor, obs)  # (S, A)
+    u = mlp_apply(ts.td3.actor, obs)  # (S, A) the tanh's inputs
+    greedy = jnp.tanh(u)
     grid = jnp.linspace(-1.0, 1.0, LEVELS)
 
     def along(axis):
@@ -52,7 +57,8 @@ def action_profile(ts, states: int, key) -> dict:
 
     q = jax.jit(jax.vmap(along))(jnp.arange(greedy.shape[1]))  # (A, LEVELS, S)
     q_greedy = q_value(ts.td3.critic1, obs, greedy)
-    g, q, q_greedy = (np.asarray(x) for x in (greedy, q, q_greedy))
+    g, q, q_greedy, u = (np.asarray(x) for x in (greedy, q, q_greedy, u))
+    slope = 1.0 - g.astype(np.float32) ** 2  # tanh'(u) as float32 gradients see it
     best = np.asarray(grid)[q.argmax(1)]  # (A, S) the critic's best value per axis
     out = {"states": int(obs.shape[0]), "axes": []}
     for a in range(g.shape[1]):
@@ -63,6 +69,8 @@ def action_profile(ts, states: int, key) -> dict:
                 "at_low_bound": float((g[:, a] < -0.99).mean()),
                 "at_high_bound": float((g[:, a] > 0.99).mean()),
                 "greedy_mean": float(g[:, a].mean()),
+                "preact_abs_median": float(np.median(np.abs(u[:, a]))),
+                "tanh_slope_below_0.01": float((slope[:, a] < 0.01).mean()),
                 "critic_best_mean": float(best[a].mean()),
                 "critic_prefers_other": float((np.abs(best[a] - g[:, a]) > 0.2).mean()),
                 "q_lost_mean": float((q[a].max(0) - q_greedy).mean()),
@@ -117,11 +125,15 @@ def main(argv=None) -> int:
         )
     g = res["greedy_minus_exploring_success"]
     print(f"greedy - exploring success: {g['mean']:+.3f} +- {g['ci95_half']:.3f}")
-    print("axis | at -1 | at +1 | greedy mean | critic's best | critic prefers other | Q lost")
+    print(
+        "axis | at -1 | at +1 | greedy mean | median |u| | tanh' < 0.01 | critic's best | "
+        "critic prefers other | Q lost"
+    )
     for a, ax in enumerate(res["actions"]["axes"]):
         print(
             f"{'xyz'[a]:>4} | {ax['at_low_bound']:.2f} | {ax['at_high_bound']:.2f} | "
-            f"{ax['greedy_mean']:+.2f} | {ax['critic_best_mean']:+.2f} | "
+            f"{ax['greedy_mean']:+.2f} | {ax['preact_abs_median']:.1f} | "
+            f"{ax['tanh_slope_below_0.01']:.2f} | {ax['critic_best_mean']:+.2f} | "
             f"{ax['critic_prefers_other']:.2f} | {ax['q_lost_mean']:.3f}"
         )
     out = Path(args.out) if args.out else Path(args.run_dir) / "greedy_diagnostics.json"

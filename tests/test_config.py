@@ -206,3 +206,19 @@ def test_trainer_never_imports_the_config_module():
         "assert 'vicjax.config' not in sys.modules, 'trainer imports config'\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)
+
+
+def test_a_record_is_read_back_not_compared_as_text():
+    """`vcfg.same` (the sweep's --resume and its partial checkpoints): a resolved config
+    written before a field existed (the field's line absent) is still the same config while
+    cfg holds that field's default; one value changed, or another member's config, is not.
+    Catches a resume that retrains every finished program after a field is added (text
+    compared) and one that takes another setting's results for done (too loose)."""
+    cfg = vcfg.load(ROOT / "experiments" / "smoke_sweep.toml")
+    text = vcfg.to_toml(cfg)
+    assert vcfg.same(text, cfg)
+    older = "\n".join(line for line in text.splitlines() if not line.startswith("preact_cost"))
+    assert older != text and vcfg.same(older, cfg)
+    assert not vcfg.same(older, vcfg.with_values(cfg, {"td3.preact_cost": 1.0}))
+    assert not vcfg.same(text.replace("seed = 0", "seed = 1"), cfg)
+    assert not vcfg.same("not toml [", cfg)

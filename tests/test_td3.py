@@ -510,3 +510,33 @@ def test_bad_policy_delay():
     batch = random_batch(1, SMALL, neg_sq, 0.0)
     with pytest.raises(ValueError):
         td3_update(state, batch, jax.random.key(2), SMALL._replace(policy_delay=0), TD3Hparams())
+
+
+def saturated_actor(state, u):
+    """The actor (and its target) with every tanh input at u, whatever the state."""
+
+    def sat(net):
+        last = net[-1]
+        return (*net[:-1], Dense(w=jnp.zeros_like(last.w), b=jnp.full_like(last.b, u)))
+
+    return state._replace(actor=sat(state.actor), actor_target=sat(state.actor_target))
+
+
+def test_saturation_penalty_frees_an_actor_stuck_at_a_bound():
+    """The terminal bandit r = -(a - 0.3)^2 from an actor whose tanh input is -12 everywhere
+    (a = -1; in float32 tanh' is exactly 0 there): plain TD3 never moves it (the trap that
+    left the greedy approach at K_x = 0), with preact_cost it reaches 0.3. Catches the
+    penalty's sign flipped (u pushed further out), the penalty put on the action a = tanh(u)
+    (never beyond the bound: no effect) and a plain L2 on u without the bound (it would bias
+    the optimum toward 0, outside 0.05 of 0.3 at this weight)."""
+    k_init, k_updates = jax.random.split(jax.random.key(0))
+    n = 2000
+    batches = random_batch(0, PROBE, lambda a: -((a - 0.3) ** 2).sum(-1), 1.0, (n, 128))
+    stuck = saturated_actor(td3_init(k_init, PROBE), -12.0)
+    obs = np.random.default_rng(7).uniform(-1, 1, size=(N_EVAL, OBS_DIM)).astype(np.float32)
+    keys = jax.random.split(k_updates, n)
+    for cost, ok in ((0.0, lambda a: np.all(a == -1.0)), (3.0, lambda a: abs(a.mean() - 0.3) < 0.05)):
+        hp = TD3Hparams(actor_lr=1e-3, critic_lr=3e-3, gamma=0.9, tau=0.05, preact_cost=cost)
+        state, _ = _train(stuck, batches, keys, cfg=PROBE, hp=hp)
+        a = np.asarray(act(state.actor, obs))
+        assert ok(a), (cost, a.mean(), a.min(), a.max())

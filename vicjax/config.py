@@ -138,6 +138,12 @@ class TD3Section:
     explore_noise: float = _f(0.1, "traced", 0.0, 10.0)
     target_noise: float = _f(0.1, "traced", 0.0, 10.0)
     target_noise_clip: float = _f(0.2, "traced", 0.0, 10.0)
+    preact_cost: float = _f(
+        0.0, "traced", 0.0, 1e6,
+        doc="actor loss + preact_cost mean sum (|u| - preact_bound)_+^2 over the tanh's inputs "
+        "u: keeps the actor off a saturated tanh (0: plain TD3)",
+    )  # fmt: skip
+    preact_bound: float = _f(2.0, "traced", 0.0, 20.0, doc="tanh(2) = 0.964 of the range")
     policy_delay: int = _f(3, "static", 1, 1000)
     batch_size: int = _f(300, "static", 1, 1 << 20)
     buffer_size: int = _f(500_000, "static", 1, 1 << 28)
@@ -266,6 +272,8 @@ class Config:
             target_noise=t.target_noise,
             target_noise_clip=t.target_noise_clip,
             explore_noise=t.explore_noise,
+            preact_cost=t.preact_cost,
+            preact_bound=t.preact_bound,
         )
         return Hyper(td3=td3, env=env)
 
@@ -498,6 +506,16 @@ def load(path: str | Path, overrides: typing.Sequence[str] = ()) -> Config:
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"{path}: not valid TOML ({err})") from None
     return from_dict(raw, overrides)
+
+
+def same(text: str, cfg: Config) -> bool:
+    """Whether `text`, a resolved config as `to_toml` wrote it, is cfg. Read back rather than
+    compared as text, so a record written before a field was added (the field then takes its
+    default) still counts as the same config while the default is what cfg has."""
+    try:
+        return from_dict(tomllib.loads(text)) == cfg
+    except (ConfigError, tomllib.TOMLDecodeError):
+        return False
 
 
 def toml_value(v: Any) -> str:

@@ -201,7 +201,10 @@ def load_partial(path: Path, g: Group, progs: runner.Programs):
         ts, meta = ckpt.load(path, template)
     except ckpt.CheckpointError:
         return None
-    if meta.get("configs") != _partial_configs(g):
+    written = meta.get("configs") or []
+    if len(written) != len(g.members) or not all(
+        vcfg.same(t, m.config) for t, m in zip(written, g.members, strict=True)
+    ):
         return None
     ts = progs.put(jax.tree.map(jnp.asarray, ts))
     return ts, meta["rows"], int(meta["chunk"]) + 1, float(meta["wall_s"])
@@ -396,7 +399,7 @@ def load_done(out: Path, members: list[Member]) -> dict[int, list[dict]]:
         path = out / _record(m)
         if path.exists():
             rec = json.loads(path.read_text())
-            if rec["config"] == vcfg.to_toml(m.config):
+            if vcfg.same(rec["config"], m.config):
                 done[m.index] = rec["rows"]
     return done
 

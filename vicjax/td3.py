@@ -44,7 +44,8 @@ class TD3Hparams(NamedTuple):
 
     ``target_noise`` is sigma and ``target_noise_clip`` is c of the target-policy smoothing
     (thesis Eq. 2.16); ``explore_noise`` is the std of the behaviour-policy noise, used by callers
-    of ``td3_explore``.
+    of ``td3_explore``. ``preact_cost`` weighs the actor's saturation penalty on the tanh's
+    inputs beyond ``preact_bound`` (see ``td3_update``; 0: the plain TD3 actor loss).
     """
 
     actor_lr: float | jax.Array = 3e-5
@@ -54,6 +55,8 @@ class TD3Hparams(NamedTuple):
     target_noise: float | jax.Array = 0.1
     target_noise_clip: float | jax.Array = 0.2
     explore_noise: float | jax.Array = 0.1
+    preact_cost: float | jax.Array = 0.0
+    preact_bound: float | jax.Array = 2.0
 
 
 class TD3State(NamedTuple):
@@ -180,7 +183,10 @@ def td3_update(
         L  = mean((Q1(s, a) - y)^2) + mean((Q2(s, a) - y)^2)
 
     with r standardised over the batch first if ``cfg.reward_norm``. Critics step every call;
-    the actor (loss -mean Q1(s, pi(s))) and the Polyak updates theta' <- tau theta + (1 - tau)
+    the actor (loss -mean Q1(s, pi(s)) + preact_cost mean sum_j max(|u_j| - preact_bound, 0)^2,
+    pi = tanh(u); the second term, 0 by default, keeps u where tanh still has a gradient: in
+    float32 tanh'(u) is exactly 0 beyond |u| ~ 9, and an actor pushed there early stays at the
+    bound whatever the critic says, since Adam cannot scale up a zero) and the Polyak updates theta' <- tau theta + (1 - tau)
     theta' of all three targets happen only when (step + 1) % policy_delay == 0, selected with
     ``lax.cond`` so one trace serves every step (the actor's Adam state does not advance on
     the other steps). y is ``td3_target(state, batch, key, cfg, hp)``.
@@ -226,7 +232,10 @@ def td3_update(
         actor, opt_state, actor_t, critic1_t, critic2_t = ops
 
         def actor_loss_fn(actor_params: MLPParams) -> jax.Array:
-            return -jnp.mean(q_value(critic1, batch.obs, td3_act(actor_params, batch.obs)))
+            u = mlp_apply(actor_params, batch.obs)  # the tanh's inputs
+            q = q_value(critic1, batch.obs, jnp.tanh(u))
+            excess = jnp.maximum(jnp.abs(u) - hp.preact_bound, 0.0)
+            return -jnp.mean(q) + hp.preact_cost * jnp.mean(jnp.sum(jnp.square(excess), -1))
 
         actor_loss, actor_grads = jax.value_and_grad(actor_loss_fn)(actor)
         actor_updates, opt_state = actor_opt.update(actor_grads, opt_state)
