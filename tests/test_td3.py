@@ -535,7 +535,8 @@ def test_saturation_penalty_frees_an_actor_stuck_at_a_bound():
     stuck = saturated_actor(td3_init(k_init, PROBE), -12.0)
     obs = np.random.default_rng(7).uniform(-1, 1, size=(N_EVAL, OBS_DIM)).astype(np.float32)
     keys = jax.random.split(k_updates, n)
-    for cost, ok in ((0.0, lambda a: np.all(a == -1.0)), (3.0, lambda a: abs(a.mean() - 0.3) < 0.05)):
+    cases = ((0.0, lambda a: np.all(a == -1.0)), (3.0, lambda a: abs(a.mean() - 0.3) < 0.05))
+    for cost, ok in cases:
         hp = TD3Hparams(actor_lr=1e-3, critic_lr=3e-3, gamma=0.9, tau=0.05, preact_cost=cost)
         state, _ = _train(stuck, batches, keys, cfg=PROBE, hp=hp)
         a = np.asarray(act(state.actor, obs))

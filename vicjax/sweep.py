@@ -13,7 +13,8 @@ there with the same resolved config, so a sweep cut off by a time limit goes on 
 stopped. Within a program, every `train.checkpoint_every` chunks the program's whole training
 state (all its members) and its rows so far go to `DIR/partial/program_NNN.npz`, which
 `--resume` continues from, exactly (the keys are in the state), and which is deleted once the
-program's outputs are written: an hour-long program cut off loses at most that many chunks. Each member's final policy is saved as a run folder (`members/member_NNN/`) that
+program's outputs are written: an hour-long program cut off loses at most that many chunks.
+Each member's final policy is saved as a run folder (`members/member_NNN/`) that
 `python -m vicjax.evaluate` judges, on either engine.
 
 Over several processes (`--coordinator HOST:PORT --num-processes N --process-id I`, or

@@ -186,10 +186,11 @@ def td3_update(
     the actor (loss -mean Q1(s, pi(s)) + preact_cost mean sum_j max(|u_j| - preact_bound, 0)^2,
     pi = tanh(u); the second term, 0 by default, keeps u where tanh still has a gradient: in
     float32 tanh'(u) is exactly 0 beyond |u| ~ 9, and an actor pushed there early stays at the
-    bound whatever the critic says, since Adam cannot scale up a zero) and the Polyak updates theta' <- tau theta + (1 - tau)
-    theta' of all three targets happen only when (step + 1) % policy_delay == 0, selected with
-    ``lax.cond`` so one trace serves every step (the actor's Adam state does not advance on
-    the other steps). y is ``td3_target(state, batch, key, cfg, hp)``.
+    bound whatever the critic says, since Adam cannot scale up a zero) and the Polyak updates
+    theta' <- tau theta + (1 - tau) theta' of all three targets happen only when
+    (step + 1) % policy_delay == 0, selected with ``lax.cond`` so one trace serves every step
+    (the actor's Adam state does not advance on the other steps).
+    y is ``td3_target(state, batch, key, cfg, hp)``.
 
     Metrics (float32 scalars): ``critic_loss`` L, ``q_mean`` mean Q1(s, a), ``target_mean``
     mean y, ``actor_loss`` (0 when the actor did not update) and ``actor_updates`` (1 when the
