@@ -2,7 +2,9 @@
 
 `python benchmarks/greedy_diagnostics.py RUN_DIR [--episodes N] [--states N] [--out F]`
 
-From a run's last checkpoint (actor, twin critics and replay buffer) it measures:
+From a run's last checkpoint (actor, twin critics and replay buffer; of a saved policy alone,
+such as a sweep's member, only the first item, with the stiffness at the range's ends along
+the episodes) it measures:
 - the greedy and the exploring policy (the actor plus the training's Gaussian noise) on the
   same episodes: success, held and return, and their paired difference with its 95% CI;
 - the greedy action's distribution per axis on states from the replay buffer: a histogram
@@ -30,6 +32,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from vicjax import checkpoint as ckpt
 from vicjax import runner
 from vicjax.nn import mlp_apply
 from vicjax.td3 import q_value
@@ -80,13 +83,23 @@ def action_profile(ts, states: int, key) -> dict:
     return out
 
 
-def policy_outcomes(progs, actor, hyper, key, n: int) -> dict:
+def policy_outcomes(progs, actor, hyper, key, n: int, k_range=None) -> dict:
     """The greedy and the exploring policy on the same episodes, and their paired
-    difference in success (mean, 95% CI half-width)."""
-    ends = {
-        name: runner.episodes(progs, actor, hyper, key, n, runner.policy(progs, kind))[1]
-        for name, kind in (("greedy", Policy.LEARNED), ("exploring", Policy.EXPLORE))
-    }
+    difference in success (mean, 95% CI half-width). With `k_range` (low, high N/m), also the
+    fraction of each policy's steps whose stiffness sits at either end, per axis (what a
+    policy without its replay buffer shows of a saturated actor)."""
+    ends, at_bounds = {}, {}
+    for name, kind in (("greedy", Policy.LEARNED), ("exploring", Policy.EXPLORE)):
+        evs = runner.rounds(progs, actor, hyper, key, n, runner.policy(progs, kind))
+        ends[name] = jax.tree.map(lambda *xs: np.concatenate(xs), *[ev.end for ev in evs])
+        if k_range is not None:
+            live = np.concatenate([np.asarray(ev.live) for ev in evs], axis=1)  # (T, B)
+            k = np.concatenate([np.asarray(ev.frames.stiffness) for ev in evs], axis=1)
+            tol = 1e-3 * (k_range[1] - k_range[0])
+            at_bounds[name] = {
+                f"at_{end}": ((np.abs(k - v) < tol)[live]).mean(0).tolist()
+                for end, v in (("low", k_range[0]), ("high", k_range[1]))
+            }
     res: dict = {"policies": {}}
     for name, end in ends.items():
         res["policies"][name] = {
@@ -94,6 +107,7 @@ def policy_outcomes(progs, actor, hyper, key, n: int) -> dict:
             "held": float(np.mean(end.held)),
             "reward": float(np.mean(end.episode_return)),
             "final_distance_axes_m": np.asarray(end.dist).mean(0).tolist(),
+            **({"stiffness_at_bounds": at_bounds[name]} if name in at_bounds else {}),
         }
     d = np.asarray(ends["greedy"].success, float) - np.asarray(ends["exploring"].success, float)
     half = 1.96 * d.std(ddof=1) / np.sqrt(d.size) if d.size > 1 else float("nan")
@@ -108,14 +122,18 @@ def main(argv=None) -> int:
     ap.add_argument("--states", type=int, default=1024)
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
-    run = runner.restore(args.run_dir, whole=True)
+    try:
+        run = runner.restore(args.run_dir, whole=True)
+    except ckpt.CheckpointError:  # a saved policy alone (a sweep's member): no replay, no critic
+        run = runner.restore(args.run_dir)
     cfg, ts = run.config, run.state
     progs = runner.programs(cfg.spec(), cfg.train.devices)
     _, k_eval = runner.run_keys(cfg.train.seed)
     n = args.episodes or cfg.train.eval_episodes
     res = {"run": str(args.run_dir), "iteration": int(run.meta["iteration"])}
-    res.update(policy_outcomes(progs, ts.td3.actor, cfg.hyper(), k_eval, n))
-    res["actions"] = action_profile(ts, args.states, jax.random.PRNGKey(1))
+    res.update(policy_outcomes(progs, run.actor, cfg.hyper(), k_eval, n, cfg.env.k_range))
+    if ts is not None:
+        res["actions"] = action_profile(ts, args.states, jax.random.PRNGKey(1))
 
     for name, p in res["policies"].items():
         print(
@@ -123,8 +141,19 @@ def main(argv=None) -> int:
             f"{p['reward']:.1f}, final |dx|,|dy|,|dz| "
             + ", ".join(f"{x:.3f}" for x in p["final_distance_axes_m"])
         )
+        b = p["stiffness_at_bounds"]
+        print(
+            f"{'':>9}  steps at K low (x,y,z) "
+            + ", ".join(f"{x:.2f}" for x in b["at_low"])
+            + ", at K high "
+            + ", ".join(f"{x:.2f}" for x in b["at_high"])
+        )
     g = res["greedy_minus_exploring_success"]
     print(f"greedy - exploring success: {g['mean']:+.3f} +- {g['ci95_half']:.3f}")
+    if "actions" not in res:
+        out = Path(args.out) if args.out else Path(args.run_dir) / "greedy_diagnostics.json"
+        out.write_text(json.dumps(res, indent=1) + "\n")
+        return 0
     print(
         "axis | at -1 | at +1 | greedy mean | median |u| | tanh' < 0.01 | critic's best | "
         "critic prefers other | Q lost"

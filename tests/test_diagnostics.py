@@ -71,3 +71,20 @@ def test_action_profile_reads_the_actor_and_the_critic(trained):
     z = diag.action_profile(planted, 32, jax.random.PRNGKey(1))["axes"][2]
     assert z["critic_best_mean"] == pytest.approx(1.0)
     assert np.all(np.diff(z["q_profile_mean"]) >= 0)
+
+
+def test_action_profile_measures_the_actors_saturation(trained):
+    """An actor whose last layer puts the tanh's input at -12 on x whatever the state (and
+    at 0 elsewhere) shows median |u| = 12 and tanh' < 0.01 everywhere on x, none on y and z.
+    Catches the saturation read from the actions instead of the tanh's inputs (|a| = 1 gives
+    no size) and the measure reported on the wrong axis."""
+    _, _, ts = trained
+    diag = _bench.load("greedy_diagnostics")
+    last = ts.td3.actor[-1]
+    last = last._replace(w=jnp.zeros_like(last.w), b=jnp.zeros_like(last.b).at[0].set(-12.0))
+    stuck = ts._replace(td3=ts.td3._replace(actor=(*ts.td3.actor[:-1], last)))
+    axes = diag.action_profile(stuck, 32, jax.random.PRNGKey(1))["axes"]
+    assert axes[0]["preact_abs_median"] == pytest.approx(12.0)
+    assert axes[0]["tanh_slope_below_0.01"] == 1.0 and axes[0]["at_low_bound"] == 1.0
+    for ax in axes[1:]:
+        assert ax["preact_abs_median"] == 0.0 and ax["tanh_slope_below_0.01"] == 0.0
