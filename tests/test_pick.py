@@ -1,5 +1,6 @@
 """The full pick chains an approach policy, the scripted grasp and a lift policy."""
 
+import csv
 import json
 
 import numpy as np
@@ -49,6 +50,13 @@ def test_pick_chains_stages_and_reports_by_mass(tmp_path, capsys, smoke_run):
     assert res["grasp_success_rate"] <= res["approach_success_rate"]
     assert sum(res["causes"].values()) == pytest.approx(1.0)
     assert res["causes"]["success"] == pytest.approx(res["full_success_rate"])
+    # each episode's cause beside it, agreeing with the rates: catches a per-episode table
+    # that mislabels or drops episodes
+    with open(tmp_path / "pick_episodes.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert [int(r["episode"]) for r in rows] == [0, 1, 2, 3]
+    for name, rate in res["causes"].items():
+        assert sum(r["cause"] == name for r in rows) == pytest.approx(4 * rate)
     # whole approach episodes ran: the arm ended somewhere finite, near the workspace
     assert np.isfinite(res["mean_lateral_offset_m"]) and res["mean_lateral_offset_m"] < 1.0
 
@@ -85,3 +93,9 @@ def test_pick_stage_logic():
         "lift": 0.5,
     }
     assert res["lift_success_given_grasp"] == 0.5
+    # the per-episode table names each episode's own cause (pick_episodes.csv)
+    rows = pick.episode_rows(out)
+    assert [r["cause"] for r in rows] == [
+        "success", "outside_clearance", "missed_approach", "dropped"
+    ]  # fmt: skip
+    assert [r["mass_kg"] for r in rows] == [1.5, 2.5, 3.5, 3.9]

@@ -3,7 +3,7 @@
 The full pick: a trained approach policy brings the open gripper to the cube, a scripted grasp
 closes it there, and a trained lift policy lifts the cube to the lift goal. Reports full-task
 success by cube-mass bin, and each stage's success, as JSON (default `pick.json` in the lift
-run's folder).
+run's folder), and each episode's mass and cause beside it (`pick_episodes.csv`).
 
 Owns the chaining only; both policies come from their runs' checkpoints and both stages run in
 their runs' own environments (phase, interface, controller, control period), with `episodes`
@@ -28,6 +28,7 @@ succeeded) from the states the pick produced, next to `pick.json` as `.mp4` and 
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import sys
 from pathlib import Path
@@ -138,6 +139,30 @@ def causes(o: dict) -> dict:
     return {name: out[name] for name in CAUSES}
 
 
+EPISODE_COLUMNS = ("episode", "mass_kg", "cause", "lateral_offset_m", "slip_m", "lift_held")
+
+
+def episode_rows(out: dict) -> list[dict]:
+    """One row per episode (EPISODE_COLUMNS): its cube's mass, its one cause, the grasp
+    point's lateral offset, the slip and whether the lift held, for `pick_episodes.csv`."""
+    o = jax.device_get(out)
+    cause = causes(o)
+    names = np.full(np.asarray(o["mass"]).shape, "", dtype=object)
+    for name, hit in cause.items():
+        names[hit] = name
+    return [
+        {
+            "episode": i,
+            "mass_kg": round(float(o["mass"][i]), 4),
+            "cause": names[i],
+            "lateral_offset_m": round(float(o["lateral_m"][i]), 5),
+            "slip_m": round(float(o["slip_m"][i]), 5),
+            "lift_held": int(bool(o["lift_held"][i])),
+        }
+        for i in range(names.shape[0])
+    ]
+
+
 def summarise(out: dict) -> dict:
     o = jax.device_get(out)
     mass = o["mass"]
@@ -213,6 +238,10 @@ def main(argv=None) -> int:
     path = Path(args.out) if args.out else Path(args.lift) / "pick.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(res, indent=2) + "\n")
+    with open(path.with_name(path.stem + "_episodes.csv"), "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=EPISODE_COLUMNS)
+        w.writeheader()
+        w.writerows(episode_rows(out))
     if args.video:
         f = jax.device_get(frames)
         n = min(args.video_episodes, args.episodes)
