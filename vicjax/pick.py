@@ -55,9 +55,16 @@ class LoadedPolicy(NamedTuple):
     iteration: int
 
 
-def load_policy(run_dir: Path, num_envs: int) -> LoadedPolicy:
+def load_policy(run_dir: Path, num_envs: int, to_time_limit: bool = False) -> LoadedPolicy:
+    """A run's policy in its own environment with `num_envs` side by side; to_time_limit runs
+    its episodes to their time limit (env.end_on_success off), as the lift stage does: its
+    thesis success (a first arrival) is the same either way, and its held success (still
+    within the radius at the end) only then says whether the cube stays at the goal."""
     run = runner.restore(run_dir)
-    wide = vcfg.with_values(run.config, {"env.num_envs": num_envs})
+    settings = {"env.num_envs": num_envs}
+    if to_time_limit:
+        settings["env.end_on_success"] = False
+    wide = vcfg.with_values(run.config, settings)
     return LoadedPolicy(
         make_trainer(wide.spec()), run.actor, wide.hyper(), int(run.meta["iteration"])
     )
@@ -215,7 +222,7 @@ def main(argv=None) -> int:
         if args.episodes < 1:
             raise vcfg.ConfigError(f"--episodes must be >= 1, got {args.episodes}")
         approach = load_policy(Path(args.approach), args.episodes)
-        lift = load_policy(Path(args.lift), args.episodes)
+        lift = load_policy(Path(args.lift), args.episodes, to_time_limit=True)
         for run, want in ((approach, "approach"), (lift, "lift")):
             if run.trainer.spec.env.phase != want:
                 raise vcfg.ConfigError(
