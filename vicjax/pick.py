@@ -10,13 +10,17 @@ their runs' own environments (phase, interface, controller, control period), wit
 environments side by side. The cube's mass is the lift episode's; the approach episode uses the
 same mass, so the arm meets the same cube it lifts.
 
-The scripted grasp succeeds where the approach ended successfully (within its success radius of
-the grasp point) with the TCP laterally inside the fingers' clearance around the cube (an open
-finger's travel minus the cube's half size): then the cube is grasped at rest where the
-approach found it, the fingers squeezing, and the lift episode starts from there.
+Both stages run to their time limits (env.end_on_success off; `load_policy`). The approach
+succeeds when the gripper has settled at the grasp point: within its success radius for its
+last hold_steps steps (its "held" success; a first pass through the radius, the thesis's
+success, ends up to 25 mm off, more than the fingers' clearance, see
+results/pick_study/REPORT.md). The scripted grasp succeeds where the approach succeeded with
+the TCP laterally inside the fingers' clearance around the cube (an open finger's travel
+minus the cube's half size): then the cube is grasped at rest where the approach left it,
+the fingers squeezing, and the lift episode starts from there.
 
 Each episode ends in one cause (`CAUSES`, in this order of precedence): the approach missed
-(no success within its radius), the grasp point lay outside the fingers' clearance, the
+(not settled within its radius at its end), the grasp point lay outside the fingers' clearance, the
 cube dropped or the simulation diverged during the lift, the lift timed out without reaching
 its goal, or success. Slip, the growth of the cube's offset from the TCP over the lift
 beyond SLIP_M without a drop, is reported beside them, with the lift's "held" success.
@@ -57,9 +61,9 @@ class LoadedPolicy(NamedTuple):
 
 def load_policy(run_dir: Path, num_envs: int, to_time_limit: bool = False) -> LoadedPolicy:
     """A run's policy in its own environment with `num_envs` side by side; to_time_limit runs
-    its episodes to their time limit (env.end_on_success off), as the lift stage does: its
-    thesis success (a first arrival) is the same either way, and its held success (still
-    within the radius at the end) only then says whether the cube stays at the goal."""
+    its episodes to their time limit (env.end_on_success off), as both stages do: the thesis
+    success (a first arrival) is the same either way, and the held success (still within the
+    radius at the end) only then says where the stage left the arm and the cube."""
     run = runner.restore(run_dir)
     settings = {"env.num_envs": num_envs}
     if to_time_limit:
@@ -92,7 +96,8 @@ def make_pick(approach: Trainer, lift: Trainer):
         s_l = env_l.reset(k_l, hyper_l.env)
         s_a = env_a.reset(k_a, hyper_a.env)._replace(mass=s_l.mass)
         cube = s_a.goal
-        ok_a, tcp, ep_a = _greedy(env_a, s_a, actor_a, hyper_a.env)
+        _, tcp, ep_a = _greedy(env_a, s_a, actor_a, hyper_a.env)
+        ok_a = ep_a.end.held  # settled at the grasp point, not passing through its radius
         lateral = jnp.linalg.norm((tcp - cube)[:, :2], axis=-1)
         grasped = ok_a & (lateral <= clearance)
         s_l = env_l.grasp_at(s_l, cube)
@@ -221,7 +226,7 @@ def main(argv=None) -> int:
     try:
         if args.episodes < 1:
             raise vcfg.ConfigError(f"--episodes must be >= 1, got {args.episodes}")
-        approach = load_policy(Path(args.approach), args.episodes)
+        approach = load_policy(Path(args.approach), args.episodes, to_time_limit=True)
         lift = load_policy(Path(args.lift), args.episodes, to_time_limit=True)
         for run, want in ((approach, "approach"), (lift, "lift")):
             if run.trainer.spec.env.phase != want:
