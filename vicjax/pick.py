@@ -59,15 +59,13 @@ class LoadedPolicy(NamedTuple):
     iteration: int
 
 
-def load_policy(run_dir: Path, num_envs: int, to_time_limit: bool = False) -> LoadedPolicy:
-    """A run's policy in its own environment with `num_envs` side by side; to_time_limit runs
-    its episodes to their time limit (env.end_on_success off), as both stages do: the thesis
+def load_policy(run_dir: Path, num_envs: int) -> LoadedPolicy:
+    """A run's policy in its own environment with `num_envs` side by side, its episodes run to
+    their time limit (env.end_on_success off), as both stages of the pick are: the thesis
     success (a first arrival) is the same either way, and the held success (still within the
     radius at the end) only then says where the stage left the arm and the cube."""
     run = runner.restore(run_dir)
-    settings = {"env.num_envs": num_envs}
-    if to_time_limit:
-        settings["env.end_on_success"] = False
+    settings = {"env.num_envs": num_envs, "env.end_on_success": False}
     wide = vcfg.with_values(run.config, settings)
     return LoadedPolicy(
         make_trainer(wide.spec()), run.actor, wide.hyper(), int(run.meta["iteration"])
@@ -226,8 +224,8 @@ def main(argv=None) -> int:
     try:
         if args.episodes < 1:
             raise vcfg.ConfigError(f"--episodes must be >= 1, got {args.episodes}")
-        approach = load_policy(Path(args.approach), args.episodes, to_time_limit=True)
-        lift = load_policy(Path(args.lift), args.episodes, to_time_limit=True)
+        approach = load_policy(Path(args.approach), args.episodes)
+        lift = load_policy(Path(args.lift), args.episodes)
         for run, want in ((approach, "approach"), (lift, "lift")):
             if run.trainer.spec.env.phase != want:
                 raise vcfg.ConfigError(
