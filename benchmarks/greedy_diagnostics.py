@@ -131,7 +131,10 @@ def main(argv=None) -> int:
     _, k_eval = runner.run_keys(cfg.train.seed)
     n = args.episodes or cfg.train.eval_episodes
     res = {"run": str(args.run_dir), "iteration": int(run.meta["iteration"])}
-    res.update(policy_outcomes(progs, run.actor, cfg.hyper(), k_eval, n, cfg.env.k_range))
+    # the frames' stiffness is in N/m, as env.k_range is under the thesis text's law (the
+    # code's law gives its range per cm)
+    k_range = cfg.env.k_range if cfg.env.law != "thesis_code" else None
+    res.update(policy_outcomes(progs, run.actor, cfg.hyper(), k_eval, n, k_range))
     if ts is not None:
         res["actions"] = action_profile(ts, args.states, jax.random.PRNGKey(1))
 
@@ -141,7 +144,9 @@ def main(argv=None) -> int:
             f"{p['reward']:.1f}, final |dx|,|dy|,|dz| "
             + ", ".join(f"{x:.3f}" for x in p["final_distance_axes_m"])
         )
-        b = p["stiffness_at_bounds"]
+        b = p.get("stiffness_at_bounds")
+        if b is None:
+            continue
         print(
             f"{'':>9}  steps at K low (x,y,z) "
             + ", ".join(f"{x:.2f}" for x in b["at_low"])
