@@ -88,3 +88,34 @@ def test_action_profile_measures_the_actors_saturation(trained):
     assert axes[0]["tanh_slope_below_0.01"] == 1.0 and axes[0]["at_low_bound"] == 1.0
     for ax in axes[1:]:
         assert ax["preact_abs_median"] == 0.0 and ax["tanh_slope_below_0.01"] == 0.0
+
+
+def test_mass_probe_measures_what_a_policy_makes_of_the_mass():
+    """benchmarks/mass_probe.py's `probe` on synthetic rollouts whose answers are known: K_z
+    = 1000 m + 2000 N/m, observation 2 (scaled z) = the sag m g / K_z, observation 1 noise.
+    Catches the slope fitted the wrong way round (kg per N/m), R^2 scored on the fitted half
+    (noise would then score above 0)."""
+    probe = _bench.load("mass_probe").probe
+    rng = np.random.default_rng(0)
+    T, B = 4, 512
+    mass = rng.uniform(1.0, 4.0, B)
+    goal = np.zeros((B, 3))
+    goal[:, 2] = 0.3
+    kz = np.broadcast_to(1000.0 * mass + 2000.0, (T, B))
+    k = np.stack([np.full((T, B), 500.0), np.full((T, B), 500.0), kz], -1)
+    lo, hi = np.asarray(E.WORKSPACE_LOW), np.asarray(E.WORKSPACE_HIGH)
+    z = goal[:, 2] - mass * 9.81 / kz  # (T, B) the spring's sag
+    obs = np.zeros((T, B, 4))
+    obs[..., 2] = 2.0 * (z - lo[2]) / (hi[2] - lo[2]) - 1.0
+    obs[..., 1] = rng.normal(size=(T, B))  # no mass in it
+    res = probe(obs, k, np.ones((T, B), bool), mass, goal)
+    s = res["steps"][2]
+    assert s["k_z_slope_n_per_m_per_kg"] == pytest.approx(1000.0, rel=1e-6)
+    assert s["k_z_mass_corr"] == pytest.approx(1.0, abs=1e-9)
+    assert s["r2_sag"] == pytest.approx(1.0, abs=1e-6)  # K_z (z_d - z) / g is the mass
+    assert s["r2_linear"] > 0.9
+    # 64 columns of noise explain nothing on held-out episodes (on the fitted half they
+    # would score about 64 / 256 = 0.25)
+    noise = probe(rng.normal(size=(T, B, 64)), k, np.ones((T, B), bool), mass, goal)
+    assert noise["steps"][1]["r2_linear"] < 0.05
+    assert s["sag_mm_per_kg"] > 0

@@ -4,6 +4,7 @@ Physics facts that need no MJX are tested on the C MuJoCo engine (`env.engine = 
 whose programs compile in seconds; that MJX steps the same worlds alike is
 tests/test_engines.py's job."""
 
+import dataclasses
 import functools
 import subprocess
 import sys
@@ -245,6 +246,24 @@ def test_thesis_observation_is_position_and_goal():
         s.obs[:, 3:6], 2 * (np.asarray(s.goal) - lo) / (hi - lo) - 1, atol=1e-6
     )
     assert np.all(np.abs(s.obs[:, :6]) <= 1.0 + 1e-6)
+
+
+def test_error_observation_is_the_goal_error_in_centimetres():
+    """rich_error = rich + (x_d - p) in cm, clipped to +-5: catches a flipped sign, the error
+    in metres (too small to read, the cause it exists for), a missing clip, or the rich part
+    changed."""
+    env, reset, _ = _env()
+    s = reset(jax.random.PRNGKey(0), _params(env))
+    err_env = E.UR5Env.create(dataclasses.replace(env.cfg, obs="rich_error"))
+    assert err_env.cfg.obs_dim == 16 and err_env.cfg.time_observed
+    d0 = jax.tree.map(lambda x: x[0], s.data)
+    p = np.asarray(env.tcp(d0)[0])
+    goal = jnp.asarray(p + np.array([0.003, -0.02, 0.3]), jnp.float32)
+    a, t = jnp.full((3,), 0.2), jnp.int32(7)
+    rich = np.asarray(env.observe(d0, goal, a, t))
+    obs = np.asarray(err_env.observe(d0, goal, a, t))
+    np.testing.assert_allclose(obs[:13], rich, atol=1e-7)
+    np.testing.assert_allclose(obs[13:], [0.3, -2.0, 5.0], atol=1e-4)
 
 
 def test_core_never_imports_flax_optax_brax():

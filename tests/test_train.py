@@ -213,6 +213,18 @@ def test_evaluate_cli_writes_eval_and_plots(smoke_run, tmp_path, capsys):
     capsys.readouterr()
     assert evaluate.main([str(tmp_path / "none")]) == 2
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
+    # --constant: the controller under one action per axis instead of the actor (catches the
+    # actor used anyway, or the axes' order lost): K = 0..1200 N/m linear in a
+    const = tmp_path / "const"
+    args = [str(out), "--episodes", "8", "--out", str(const), "--no-baselines"]
+    assert evaluate.main([*args, "--constant", "1", "-0.5", "0"]) == 0
+    ev = json.loads((const / "eval.json").read_text())
+    assert ev["policy"] == {"constant_action": [1.0, -0.5, 0.0]}
+    for v in ev["stiffness_by_mass_n_per_m"].values():
+        np.testing.assert_allclose(v, [1200.0, 300.0, 600.0], rtol=1e-5)
+    capsys.readouterr()
+    assert evaluate.main([*args, "--constant", "1.5"]) == 2
+    assert "--constant" in capsys.readouterr().err
 
 
 def test_evaluate_judges_the_policy_in_the_other_engine(smoke_run, tmp_path, capsys):

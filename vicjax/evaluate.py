@@ -16,6 +16,10 @@ evaluation runs on that engine, on the same episodes (masses, starts, goals: the
 from the run's seed, whatever the engine), `eval.json` names the engine, and `sim_to_sim.json`
 puts both engines side by side on those episodes (success, held, final error per axis, per
 mass bin, and the paired difference with its 95% CI), also printed as a table.
+
+`--constant A [A A]` judges the run's controller under one constant action (in [-1, 1], one
+for every axis or one per axis) instead of its actor, on the same episodes: what that
+controller can do at best or at a bound, beside what it learned.
 """
 
 from __future__ import annotations
@@ -65,6 +69,14 @@ def main(argv=None) -> int:
     ap.add_argument("--video", action="store_true", help="render episodes.mp4 and episodes.gif")
     ap.add_argument("--video-episodes", type=int, default=3, help="episodes in the video")
     ap.add_argument(
+        "--constant",
+        type=float,
+        nargs="+",
+        default=None,
+        metavar="A",
+        help="a constant action in [-1, 1] (one, or one per axis) instead of the actor",
+    )
+    ap.add_argument(
         "--baselines",
         action=argparse.BooleanOptionalAction,
         default=None,
@@ -74,6 +86,9 @@ def main(argv=None) -> int:
     try:
         if args.episodes is not None and args.episodes < 1:
             raise vcfg.ConfigError(f"--episodes must be >= 1, got {args.episodes}")
+        c = args.constant
+        if c is not None and (len(c) not in (1, 3) or any(abs(a) > 1.0 for a in c)):
+            raise vcfg.ConfigError(f"--constant takes 1 or 3 actions in [-1, 1], got {c}")
         run = runner.restore(args.run_dir, args.checkpoint)
         trained = run.config
         engine = args.engine or trained.env.engine
@@ -87,12 +102,19 @@ def main(argv=None) -> int:
     out = Path(args.out) if args.out else Path(args.run_dir)
     out.mkdir(parents=True, exist_ok=True)
     episodes = args.episodes or cfg.train.eval_episodes
-    sums, ends = runner.episodes(progs, run.actor, hyper, k_eval, episodes)
+    if args.constant is None:
+        kind, action = runner.Policy.LEARNED, None
+    else:
+        kind = runner.Policy.CONSTANT
+        action = np.broadcast_to(np.asarray(args.constant, np.float32), (spec.td3.act_dim,))
+    pol = runner.policy(progs, kind, action)
+    sums, ends = runner.episodes(progs, run.actor, hyper, k_eval, episodes, pol)
     result = runner.eval_report(sums, cfg.env)
     result["trained_engine"] = trained.env.engine
+    result["policy"] = "learned" if action is None else {"constant_action": action.tolist()}
     if engine != trained.env.engine:
         own = runner.programs(trained.spec())
-        _, own_ends = runner.episodes(own, run.actor, trained.hyper(), k_eval, episodes)
+        _, own_ends = runner.episodes(own, run.actor, trained.hyper(), k_eval, episodes, pol)
         both = runner.side_by_side({trained.env.engine: own_ends, engine: ends})
         (out / "sim_to_sim.json").write_text(json.dumps(both, indent=2) + "\n")
         print(runner.side_by_side_table(both))
@@ -101,8 +123,7 @@ def main(argv=None) -> int:
             progs, run.actor, hyper, k_eval, episodes, cfg.train.baseline_grid
         )
     # the same program again, on other episodes, for what they looked like
-    greedy = runner.policy(progs, runner.Policy.LEARNED)
-    ev = jax.device_get(progs.evaluate(run.actor, jax.random.fold_in(k_eval, 1), hyper, greedy))
+    ev = jax.device_get(progs.evaluate(run.actor, jax.random.fold_in(k_eval, 1), hyper, pol))
     result.update(
         checkpoint=str(run.checkpoint),
         iteration=int(run.meta["iteration"]),

@@ -19,7 +19,13 @@ from vicjax import dynamics as dyn
 from vicjax import robot
 
 TASKS = dyn.PHASES  # ("approach", "lift")
-OBS_MODES = ("thesis", "rich")
+# "rich_error" is "rich" with the goal error x_d - p in centimetres, clipped to +-ERROR_CLIP:
+# near the goal that error is the signal that reveals a carried mass (its sag under a known
+# K, 2-3 mm per kg at the precision lift's K), which the scaled positions carry only as
+# differences of 0.01 between two inputs; in centimetres it is of order one.
+OBS_MODES = ("thesis", "rich", "rich_error")
+ERROR_UNIT = 0.01  # m
+ERROR_CLIP = 5.0  # units
 # What an episode asks (the lift only): "thesis" is the thesis's reward and success; "precision"
 # is the precision lift (`PrecisionLiftTask`): the cube of unknown mass must be brought to the
 # goal and HELD there within success_dist to the end of the episode, and every step pays for
@@ -74,7 +80,7 @@ class EnvConfig:
         the time limit is part of the task and ends it as a termination (the value of the
         last step is exact, Pardo et al. 2018); without time it is a truncation that the
         learner bootstraps through."""
-        return self.obs == "rich"
+        return self.obs in ("rich", "rich_error")
 
     @property
     def substeps(self) -> int:
@@ -93,7 +99,7 @@ class EnvConfig:
 
     @property
     def obs_dim(self) -> int:
-        return 6 if self.obs == "thesis" else 13
+        return {"thesis": 6, "rich": 13, "rich_error": 16}[self.obs]
 
     @property
     def act_dim(self) -> int:

@@ -55,6 +55,8 @@ from vicjax.env.tasks import (
     uniform,
 )
 from vicjax.env.types import (
+    ERROR_CLIP,
+    ERROR_UNIT,
     MAX_JOINT_SPEED,
     WORKSPACE_HIGH,
     WORKSPACE_LOW,
@@ -252,7 +254,8 @@ class UR5Env(Environment):
 
     def observe(self, d: Physics, goal, prev_action, t):
         """thesis: [p, x_d] scaled over the workspace to [-1, 1]; rich adds pdot (m/s), the
-        previous action and the elapsed fraction of the episode."""
+        previous action and the elapsed fraction of the episode; rich_error adds the goal
+        error in centimetres (see OBS_MODES)."""
         lo, hi = jnp.asarray(WORKSPACE_LOW), jnp.asarray(WORKSPACE_HIGH)
 
         def scale(x):
@@ -260,9 +263,12 @@ class UR5Env(Environment):
 
         p, pdot = self.tcp(d)
         parts = [scale(p), scale(goal)]
-        if self.cfg.obs == "rich":
+        if self.cfg.obs != "thesis":
             frac = t.astype(p.dtype) / self.cfg.episode_steps
             parts += [pdot, prev_action, frac[None]]
+        if self.cfg.obs == "rich_error":
+            err = (goal - p) / ERROR_UNIT
+            parts.append(jnp.clip(err, -ERROR_CLIP, ERROR_CLIP))
         return jnp.concatenate(parts)
 
     def frames(self, state: EnvState, action, params: EnvParams) -> Frame:
