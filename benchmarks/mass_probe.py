@@ -30,11 +30,10 @@ import jax
 import numpy as np
 
 from vicjax import runner
-from vicjax.env import WORKSPACE_HIGH, WORKSPACE_LOW
+from vicjax.dynamics import GRAVITY
+from vicjax.env import UR5Env
 from vicjax.td3 import td3_act
 from vicjax.trainer import first_episodes
-
-G = 9.81
 
 
 def rollout(run, n: int):
@@ -82,8 +81,7 @@ def r2_holdout(x: np.ndarray, y: np.ndarray, ridge: float = 1e-6) -> float:
 
 
 def probe(obs, k, live, mass, goal) -> dict:
-    lo, hi = np.asarray(WORKSPACE_LOW), np.asarray(WORKSPACE_HIGH)
-    z = lo[2] + (obs[..., 2] + 1.0) * (hi[2] - lo[2]) / 2.0  # (T, B) TCP height, m
+    z = np.asarray(UR5Env.obs_position(obs[..., :3]))[..., 2]  # (T, B) TCP height, m
     steps = []
     for t in range(obs.shape[0]):
         sel = live[t]
@@ -92,7 +90,7 @@ def probe(obs, k, live, mass, goal) -> dict:
         m, kz = mass[sel], k[t, sel, 2]
         # the sag the spring of the previous step carries (the first step has none yet)
         k_prev = k[t - 1, sel, 2] if t > 0 else np.full_like(kz, np.nan)
-        sag = k_prev * (goal[sel, 2] - z[t, sel]) / G
+        sag = k_prev * (goal[sel, 2] - z[t, sel]) / GRAVITY
         slope = np.polyfit(m, kz, 1)[0]
         corr = float(np.corrcoef(m, kz)[0, 1]) if kz.std() > 0 else 0.0
         dz = goal[sel, 2] - z[t, sel]

@@ -80,7 +80,7 @@ class EnvConfig:
         the time limit is part of the task and ends it as a termination (the value of the
         last step is exact, Pardo et al. 2018); without time it is a truncation that the
         learner bootstraps through."""
-        return self.obs in ("rich", "rich_error")
+        return self.obs != "thesis"  # rich and rich_error
 
     @property
     def substeps(self) -> int:
