@@ -1,0 +1,172 @@
+"""A sweep's results per variant, over its seeds: the table a study's REPORT quotes (issue 21).
+
+`python benchmarks/study_table.py OUT [--out F]`
+
+OUT is a `python -m vicjax.sweep` output folder (its `summary.csv` and `members/`). For every
+variant it gives, as the mean over the variant's seeds with a 95% CI (Student t over seeds):
+- the greedy evaluation: success (the thesis's: within the radius at some step), held success
+  (still within it when the episode ends), episode reward, final distance, overshoot, settling;
+- on the same evaluation episodes: random actions' success, the best constant K's success and
+  the learning gain (greedy success minus the best constant's, per member; its sign over the
+  seeds is what says whether training learned anything a constant could not do);
+- training, the exploring policy: the first chunk's and the last chunk's success and episode
+  reward (the thesis's "points per episode"), the last chunk's success per mass bin, and the
+  episodes (summed over the member's environments) before the first chunk whose success
+  reached 0.9, blank where none did: the thesis's "learns within ~100 episodes".
+Prints a Markdown table and writes the JSON (default OUT/study_table.json).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+from pathlib import Path
+
+from vicjax.compare import over_seeds
+from vicjax.runner import BIN_NAMES
+
+LEARNED = 0.9  # exploring success of a chunk that counts as "learned"
+
+EVAL = (
+    "eval_success_rate",
+    "eval_held_rate",
+    "eval_random_success_rate",
+    "eval_best_constant_success_rate",
+    "learning_gain",
+    "eval_episode_reward",
+    "eval_final_distance_m",
+    "eval_overshoot_m",
+    "eval_settle_steps",
+)
+
+
+def _float(v) -> float:
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return float("nan")
+
+
+def _mean(values) -> dict:
+    finite = [v for v in values if math.isfinite(v)]
+    if not finite:
+        return {"mean": float("nan"), "ci95": [float("nan")] * 2, "seeds": 0}
+    return over_seeds(finite)
+
+
+def member_training(rows: list[dict]) -> dict:
+    """One member's exploring-policy figures from its per-chunk rows."""
+    first, last = rows[0], rows[-1]
+    seen, to_learn = 0.0, float("nan")
+    for r in rows:
+        if _float(r["success_rate"]) >= LEARNED:
+            to_learn = seen
+            break
+        seen += _float(r["episodes"])
+    out = {
+        "first_success": _float(first["success_rate"]),
+        "first_reward": _float(first["episode_reward"]),
+        "last_success": _float(last["success_rate"]),
+        "last_reward": _float(last["episode_reward"]),
+        "episodes_to_learn": to_learn,
+    }
+    for b in BIN_NAMES:
+        out[f"last_success_{b}"] = _float(last.get(f"success_{b}"))
+    return out
+
+
+def table(out: Path) -> dict:
+    with open(out / "summary.csv", newline="") as f:
+        summary = list(csv.DictReader(f))
+    if not summary:
+        raise ValueError(f"{out / 'summary.csv'}: no members")
+    # the swept columns sit between "seed" and the metrics: a group is one setting of them
+    cols = list(summary[0])
+    swept = cols[cols.index("seed") + 1 : cols.index("success_rate")]
+    variants: dict[str, list[dict]] = {}
+    for row in summary:
+        with open(out / "members" / f"member_{int(row['member']):03d}.csv", newline="") as f:
+            chunks = list(csv.DictReader(f))
+        fields = {k: _float(row.get(k)) for k in EVAL}
+        fields.update(member_training(chunks))
+        fields["seed"] = int(row["seed"])
+        fields["best_constant_stiffness"] = row.get("best_constant_stiffness", "")
+        name = " ".join(str(row[k]) for k in swept) or "all"
+        variants.setdefault(name, []).append(fields)
+    result = {}
+    for name, members in variants.items():
+        keys = [k for k in members[0] if k not in ("seed", "best_constant_stiffness")]
+        result[name] = {
+            "seeds": [m["seed"] for m in members],
+            **{k: _mean([m[k] for m in members]) for k in keys},
+            "learned_seeds": sum(math.isfinite(m["episodes_to_learn"]) for m in members),
+            "best_constant_stiffness": [m["best_constant_stiffness"] for m in members],
+        }
+    return result
+
+
+def _pm(s: dict, digits: int) -> str:
+    if not math.isfinite(s["mean"]):
+        return "–"
+    lo, hi = s["ci95"]
+    if not math.isfinite(lo):
+        return f"{s['mean']:.{digits}f}"
+    return f"{s['mean']:.{digits}f} ± {(hi - lo) / 2:.{digits}f}"
+
+
+def markdown(result: dict) -> str:
+    head = (
+        "| setting | greedy success | held | random | best constant | learning gain | "
+        "greedy reward | overshoot (mm) | settle (steps) | first-chunk success / reward | "
+        "last-chunk success / reward | last-chunk success by mass | episodes to 0.9 (seeds) |"
+    )
+    lines = [head, "|" + "---|" * (head.count("|") - 1)]
+    for name, r in result.items():
+        mm = {
+            "mean": r["eval_overshoot_m"]["mean"] * 1e3,
+            "ci95": [c * 1e3 for c in r["eval_overshoot_m"]["ci95"]],
+        }
+        bins = " / ".join(
+            f"{r[f'last_success_{b}']['mean']:.2f}"
+            for b in BIN_NAMES
+            if math.isfinite(r[f"last_success_{b}"]["mean"])
+        )
+        learn = r["episodes_to_learn"]
+        learn_s = (
+            f"{learn['mean']:.0f} ({r['learned_seeds']}/{len(r['seeds'])})"
+            if math.isfinite(learn["mean"])
+            else f"– (0/{len(r['seeds'])})"
+        )
+        cells = [
+            name,
+            *(_pm(r[k], 3) for k in EVAL[:5]),
+            _pm(r["eval_episode_reward"], 0),
+            _pm(mm, 1),
+            _pm(r["eval_settle_steps"], 1),
+            f"{r['first_success']['mean']:.2f} / {r['first_reward']['mean']:.0f}",
+            f"{_pm(r['last_success'], 2)} / {_pm(r['last_reward'], 0)}",
+            bins,
+            learn_s,
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("out", type=Path)
+    ap.add_argument("--out", dest="json_out", type=Path, default=None)
+    args = ap.parse_args(argv)
+    result = table(args.out)
+    print(markdown(result))
+    path = args.json_out or args.out / "study_table.json"
+    path.write_text(json.dumps(result, indent=1) + "\n")
+    print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
