@@ -142,6 +142,41 @@ def test_held_success_needs_the_last_steps_within_the_radius():
     assert not np.any(late.reached) and np.all(late.streak == 0)
 
 
+def test_an_evaluation_runs_a_thesis_episode_on_past_its_arrival_to_judge_held():
+    """The thesis's episode ends at its first arrival, so at its own end the held success
+    (hold_steps within the radius) is never true. An evaluation rollout (`first_episodes`)
+    must run it on to the time limit: held read there, the thesis's success, return and
+    length at the arrival, the per-step record and `live` the episode's own. Catches held
+    read at the arrival (always 0: the thesis studies' held column was), the return summed
+    over the run-on steps, and run_on missing from the UR5 environment."""
+    from vicjax.trainer import first_episodes
+
+    cfg = E.EnvConfig(
+        phase="lift", interface="torque", num_envs=2, control_dt=0.04, episode_steps=6,
+        engine="mujoco",
+    )  # fmt: skip
+    env = E.UR5Env.create(cfg)
+    law = dyn.LawParams(k_low=0.0, k_high=1800.0, xi=0.2)
+    p = E.EnvParams(law=law, mass_low=1.0, mass_high=1.0, success_dist=0.05, hold_steps=3)
+    assert bool(p.end_on_success)  # the thesis's episode
+
+    def run(key):
+        s = env.reset(key, p)
+        tcp = jax.vmap(lambda q: E.kinematics.tcp_pose(q)[0])(s.data.qpos[:, env.robot.arm_qpos])
+        s = s._replace(goal=tcp)  # at the goal: the first step arrives
+        ep = first_episodes(env, lambda o, k: jnp.ones((2, 3)), s, p, lambda s, a, n: n.t)
+        return ep
+
+    ep = jax.jit(run)(jax.random.PRNGKey(3))
+    assert np.all(ep.end.success) and np.all(ep.end.done)
+    np.testing.assert_array_equal(ep.end.episode_length, 1)  # the episode ended at arrival
+    assert np.all(ep.end.episode_return > 1900)  # its return: the bonus, no run-on steps
+    assert np.all(ep.end.held)  # and it stayed: still within 5 cm for the last 3 of 6 steps
+    np.testing.assert_array_equal(ep.end.settle_steps, 0)
+    np.testing.assert_array_equal(ep.live[:, 0], [True, False, False, False, False, False])
+    np.testing.assert_array_equal(ep.record[:, 0], np.arange(1, 7))  # the run on was stepped
+
+
 def test_opening_the_gripper_during_a_lift_drops_the_cube():
     env, reset, step = _env()
     p = _params(env)

@@ -205,25 +205,39 @@ def first_episodes(
     environment, with `env.transition` (no resets): the one place where "count only each
     environment's first episode" is written. record(state, action, next_state) -> pytree is
     kept per step, e.g. joint positions for a video. `key` feeds the policy, one subkey a
-    step (a deterministic policy ignores it)."""
+    step (a deterministic policy ignores it).
+
+    An episode that ends at its success (the thesis's lift and approach) is run on past it to
+    the time limit (`env.run_on`): its own metrics (success, return, length, final distance)
+    are those of the step it ended at, while held, overshoot and settling are read at the time
+    limit, so that "held" is the stricter success (still within the radius, for the last
+    hold_steps steps, when the time is up) and not a flag that a success termination always
+    leaves false. `live` and `record` follow the episode itself."""
     n, horizon = env.cfg.num_envs, env.cfg.episode_steps
     keys = jax.random.split(jax.random.PRNGKey(0) if key is None else key, horizon)
+    run, ends_on_success = env.run_on(params)
+
+    def keep(mask, old, new):
+        return jax.tree.map(lambda o, v: jnp.where(_bcast(mask, v), v, o), old, new)
 
     def body(carry, k):
-        s, live, end, final_obs = carry
+        s, live, running, end, limit, final_obs = carry
         action = policy(s.obs, k)
-        nxt = env.transition(s, action, params)
-        done = nxt.terminated | (nxt.t >= horizon)
-        ended = live & done
+        nxt = env.transition(s, action, run)
+        at_limit = nxt.terminated | (nxt.t >= horizon)
+        done = at_limit | (ends_on_success & nxt.metrics.success)
         m = nxt.metrics._replace(done=done)
-        end = jax.tree.map(lambda old, new: jnp.where(_bcast(ended, new), new, old), end, m)
-        final_obs = jnp.where(ended[:, None], nxt.obs, final_obs)
+        end = keep(live & done, end, m)
+        limit = keep(running & at_limit, limit, m)
+        final_obs = jnp.where((live & done)[:, None], nxt.obs, final_obs)
         rec = None if record is None else record(s, action, nxt)
-        return (nxt, live & ~done, end, final_obs), (rec, live)
+        return (nxt, live & ~done, running & ~at_limit, end, limit, final_obs), (rec, live)
 
     end0 = state.metrics._replace(done=jnp.zeros((n,), bool))
-    init = (state, jnp.ones((n,), bool), end0, state.obs)
-    (_, _, end, final_obs), (rec, live) = jax.lax.scan(body, init, keys)
+    alive = jnp.ones((n,), bool)
+    init = (state, alive, alive, end0, end0, state.obs)
+    (_, _, _, end, limit, final_obs), (rec, live) = jax.lax.scan(body, init, keys)
+    end = end._replace(held=limit.held, overshoot=limit.overshoot, settle_steps=limit.settle_steps)
     return Episode(end=end, final_obs=final_obs, record=rec, live=live)
 
 

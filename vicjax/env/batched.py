@@ -47,6 +47,13 @@ class Environment:
         self._check_action(state, action)
         return jax.vmap(self.step_env, in_axes=(0, 0, None))(state, action, params)
 
+    def run_on(self, params):
+        """(params, ends_on_success): the params under which an evaluation rollout goes on past
+        an episode's success to its time limit, and whether the episode itself ends at its
+        success (then `metrics.success` must mean "reached at some step"). This base has no
+        success termination to lift; an environment with one overrides it."""
+        return params, False
+
     def _check_action(self, state, action):
         # the state's own batch: a device's share of num_envs when the batch is spread
         want = (state.t.shape[0], self.cfg.act_dim)

@@ -100,6 +100,12 @@ class UR5Env(Environment):
             engine=engines.make(cfg.engine, rob),
         )
 
+    def run_on(self, params: EnvParams):
+        """The thesis's episode ends at its first arrival (env.end_on_success); an evaluation
+        runs it on to the time limit so that its held success can say whether it stayed."""
+        off = jnp.zeros_like(jnp.asarray(params.end_on_success, bool))
+        return params._replace(end_on_success=off), params.end_on_success
+
     # ---- the single-environment core ------------------------------------------------------
     def reset_env(self, key: jax.Array, params: EnvParams) -> EnvState:
         r = self.robot
