@@ -151,6 +151,16 @@ def test_smoke_sweep_writes_summary_of_every_member(tmp_path, monkeypatch):
     assert (out / "summary.csv").read_text() == before
     with pytest.raises(AssertionError, match="resume compiled"):
         sweep.main([*args, "--set", "td3.tau=0.0123"])
+    # --rejudge judges the saved policies again, without training: each member's own policy
+    # on its own episodes gives back the training's evaluation. Catches a rejudge that keeps
+    # the stale rows, judges one member's policy (or episodes) for another, or trains.
+    for i in range(4):
+        path = out / "members" / f"member_{i:03d}.json"
+        rec = json.loads(path.read_text())
+        rec["rows"][-1].update(eval_episode_reward=1e9, eval_success_rate=-1.0)
+        path.write_text(json.dumps(rec))
+    assert sweep.main([*args[:-1], "--rejudge"]) == 0
+    assert (out / "summary.csv").read_text() == before
 
 
 def test_sweep_baselines_per_member_on_the_fake_environment():

@@ -262,20 +262,31 @@ def run_group(
                 partial.parent.mkdir(parents=True, exist_ok=True)
                 meta = {"chunk": c.index, "wall_s": wall, "rows": rows}
                 ckpt.save(partial, state, {**meta, "configs": _partial_configs(g)})
+    rows, comparison = judge(g, progs, ts.td3.actor, rows)
+    return rows, comparison, ts.td3.actor
+
+
+def judge(g: Group, progs: runner.Programs, actor, rows: list[list[dict]]):
+    """The members' final evaluation (`actor` stacked along the member axis): the greedy
+    policy on each member's evaluation episodes, with the baselines (train.baselines) or the
+    precision lift's comparison, written into each member's last row (a copy: `rows` is not
+    changed). Returns (rows, comparison or None). Training ends with it, and `--rejudge` runs
+    it again on saved policies."""
+    cfg = g.config
+    spec = progs.spec
+    rows = [[*r[:-1], dict(r[-1])] for r in rows]
     n_eval = cfg.train.eval_episodes
-    sums = runner.evaluate(progs, ts.td3.actor, g.hyper, g.eval_keys, n_eval)
+    sums = runner.evaluate(progs, actor, g.hyper, g.eval_keys, n_eval)
     base = comparison = None
     precision = spec.env.task == "precision"
     if cfg.train.baselines and precision:
         # every member on the first member's episodes, against the constants, the per-mass
         # oracle, fixed and random on the same ones, by the task's return
         comparison = compare.compare(
-            progs, ts.td3.actor, g.hyper, g.eval_keys[0], n_eval, cfg.train.baseline_grid
+            progs, actor, g.hyper, g.eval_keys[0], n_eval, cfg.train.baseline_grid
         )
     elif cfg.train.baselines:
-        base = runner.baselines(
-            progs, ts.td3.actor, g.hyper, g.eval_keys, n_eval, cfg.train.baseline_grid
-        )
+        base = runner.baselines(progs, actor, g.hyper, g.eval_keys, n_eval, cfg.train.baseline_grid)
     for i in range(len(g.members)):
         s = runner.summarise(runner.member(sums, i))
         if base is not None:
@@ -306,7 +317,7 @@ def run_group(
         rows[i][-1]["eval_final_distance_m"] = s["final_distance_m"]
         rows[i][-1]["eval_overshoot_m"] = s["overshoot_m"]
         rows[i][-1]["eval_settle_steps"] = s["settle_steps"]
-    return rows, comparison, ts.td3.actor
+    return rows, comparison
 
 
 def write_outputs(
@@ -405,6 +416,48 @@ def load_done(out: Path, members: list[Member]) -> dict[int, list[dict]]:
     return done
 
 
+def finish(out: Path, g: Group, rows, comparison, actors, all_rows: dict, writer, say, save=True):
+    """A judged program's members into `all_rows`, and (the writer) their final policies
+    (run folders `vicjax.evaluate` reads; `save`), its comparison JSON and figure."""
+    for i, (m, r) in enumerate(zip(g.members, rows, strict=True)):
+        all_rows[m.index] = r
+        if writer and save:
+            meta = {"iteration": r[-1]["iteration"], "chunk": r[-1]["chunk"], "seed": m.seed}
+            runner.save_policy(out / policy_dir(m), m.config, runner.member(actors, i), meta)
+    if comparison is not None and writer:
+        out.mkdir(parents=True, exist_ok=True)
+        comparison["member_index"] = [m.index for m in g.members]
+        comparison["member_values"] = [{"seed": m.seed, **m.values} for m in g.members]
+        name = f"comparison_{g.members[0].index:03d}.json"
+        (out / name).write_text(json.dumps(comparison, indent=1) + "\n")
+        plots.comparison_stiffness(
+            comparison,
+            compare.by_variant(comparison),
+            out / f"stiffness_by_mass_{g.members[0].index:03d}.png",
+            g.progs.spec.env.period,
+        )
+        say(compare.table(comparison))
+
+
+def rejudge(out: Path, groups: list[Group], all_rows: dict, writer: bool, say) -> int:
+    """Judges the saved final policies of the programs done in `out` again under this
+    version's evaluation (no training): each member's actor from its run folder, on its own
+    evaluation episodes, as the training's end would have. Returns how many programs."""
+    n = 0
+    for g in groups:
+        if not all(m.index in all_rows for m in g.members):
+            continue
+        saved = [runner.restore(out / policy_dir(m)).actor for m in g.members]
+        actors = _stack(saved + saved[-1:] * g.padding)  # padded as `prepare` pads the hyper
+        if g.progs.sharding is not None:
+            actors = jax.device_put(actors, g.progs.sharding)
+        say(f"judging program {g.members[0].index:03d} again: {len(g.members)} saved policies")
+        rows, comparison = judge(g, g.progs, actors, [all_rows[m.index] for m in g.members])
+        finish(out, g, rows, comparison, None, all_rows, writer, say, save=False)
+        n += 1
+    return n
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m vicjax.sweep", description=__doc__.split("\n")[0])
     ap.add_argument("--config", required=True)
@@ -412,6 +465,11 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=None)
     ap.add_argument("--compile-threads", type=int, default=4, help="programs compiled side by side")
     ap.add_argument("--resume", action="store_true", help="keep the programs already done in --out")
+    ap.add_argument(
+        "--rejudge",
+        action="store_true",
+        help="judge the saved policies of the programs done in --out again (no training)",
+    )
     distributed.add_arguments(ap)
     args = ap.parse_args(argv)
     try:
@@ -427,7 +485,18 @@ def main(argv=None) -> int:
     out = Path(args.out) if args.out else Path("runs") / Path(args.config).stem
     swept = swept_keys(cfg)
     say(f"{len(members)} members in {len(groups)} program(s)")
-    all_rows: dict[int, list[dict]] = load_done(out, members) if args.resume else {}
+    all_rows: dict[int, list[dict]] = load_done(out, members) if args.resume or args.rejudge else {}
+    if args.rejudge:
+        n = rejudge(out, groups, all_rows, writer, say)
+        done = [m for m in members if m.index in all_rows]
+        if writer and done:
+            before = json.loads((out / "sweep.json").read_text())
+            write_outputs(
+                out, done, [all_rows[m.index] for m in done], swept,
+                before.get("wall_s", float("nan")), before.get("compile_wall_s", float("nan")),
+            )  # fmt: skip
+        say(f"judged {n} program(s) again in {out}")
+        return 0
     kept = [g for g in groups if not all(m.index in all_rows for m in g.members)]
     if len(kept) < len(groups):
         say(f"resuming: {len(groups) - len(kept)} program(s) already done in {out}")
@@ -455,30 +524,11 @@ def main(argv=None) -> int:
         group_rows, comparison, actors = run_group(
             g, log=say, compiled=c, partial=partial, writer=writer
         )
-        actors = distributed.host(actors)
-        for i, (m, r) in enumerate(zip(g.members, group_rows, strict=True)):
-            all_rows[m.index] = r
-            if writer:  # the member's final policy, a run folder `vicjax.evaluate` reads
-                meta = {"iteration": r[-1]["iteration"], "chunk": r[-1]["chunk"], "seed": m.seed}
-                runner.save_policy(out / policy_dir(m), m.config, runner.member(actors, i), meta)
-        if comparison is not None and writer:
-            out.mkdir(parents=True, exist_ok=True)
-            comparison["member_index"] = [m.index for m in g.members]
-            comparison["member_values"] = [{"seed": m.seed, **m.values} for m in g.members]
-            name = f"comparison_{g.members[0].index:03d}.json"
-            (out / name).write_text(json.dumps(comparison, indent=1) + "\n")
-            plots.comparison_stiffness(
-                comparison,
-                compare.by_variant(comparison),
-                out / f"stiffness_by_mass_{g.members[0].index:03d}.png",
-                g.progs.spec.env.period,
-            )
-            say(compare.table(comparison))
+        finish(out, g, group_rows, comparison, distributed.host(actors), all_rows, writer, say)
         if writer:  # what is done so far survives an interrupted sweep
             done = [m for m in members if m.index in all_rows]
-            rows_done = [all_rows[m.index] for m in done]
             wall = wall0 + time.perf_counter() - t0
-            write_outputs(out, done, rows_done, swept, wall, compile_wall)
+            write_outputs(out, done, [all_rows[m.index] for m in done], swept, wall, compile_wall)
             partial.unlink(missing_ok=True)
             if partial.parent.exists() and not any(partial.parent.iterdir()):
                 partial.parent.rmdir()
