@@ -9,10 +9,12 @@ variant it gives, as the mean over the variant's seeds with a 95% CI (Student t 
 - on the same evaluation episodes: random actions' success, the best constant K's success and
   the learning gain (greedy success minus the best constant's, per member; its sign over the
   seeds is what says whether training learned anything a constant could not do);
-- training, the exploring policy: the first chunk's and the last chunk's success and episode
-  reward (the thesis's "points per episode"), the last chunk's success per mass bin, and the
-  episodes (summed over the member's environments) before the first chunk whose success
-  reached 0.9, blank where none did: the thesis's "learns within ~100 episodes".
+- training, the exploring policy: the first judged chunk's (the first to end past the time
+  limit: before it only successes can have ended an episode) and the last chunk's success and
+  episode reward (the thesis's "points per episode"), the last chunk's success per mass bin,
+  and the episodes (summed over the member's environments) before the first judged chunk
+  whose success reached 0.9, blank where none did: the thesis's "learns within ~100
+  episodes".
 Prints a Markdown table and writes the JSON (default OUT/study_table.json).
 """
 
@@ -23,6 +25,7 @@ import csv
 import json
 import math
 import sys
+import tomllib
 from pathlib import Path
 
 from vicjax.compare import over_seeds
@@ -57,12 +60,16 @@ def _mean(values) -> dict:
     return over_seeds(finite)
 
 
-def member_training(rows: list[dict]) -> dict:
-    """One member's exploring-policy figures from its per-chunk rows."""
-    first, last = rows[0], rows[-1]
+def member_training(rows: list[dict], episode_steps: int) -> dict:
+    """One member's exploring-policy figures from its per-chunk rows. A chunk that ends
+    before the time limit (`episode_steps` iterations) counts only episodes that ended by
+    success, so its rate is 1 whatever the policy: "first" is the first chunk past the limit
+    and such chunks never count as learned."""
+    judged = [r for r in rows if _float(r["iteration"]) >= episode_steps] or rows[-1:]
+    first, last = judged[0], rows[-1]
     seen, to_learn = 0.0, float("nan")
     for r in rows:
-        if _float(r["success_rate"]) >= LEARNED:
+        if r in judged and _float(r["success_rate"]) >= LEARNED:
             to_learn = seen
             break
         seen += _float(r["episodes"])
@@ -78,6 +85,16 @@ def member_training(rows: list[dict]) -> dict:
     return out
 
 
+def _episode_steps(out: Path, member: int) -> int:
+    """The member's time limit from its resolved config (members/member_NNN.json), else the
+    thesis's 50."""
+    path = out / "members" / f"member_{member:03d}.json"
+    if not path.exists():
+        return 50
+    env = tomllib.loads(json.loads(path.read_text())["config"]).get("env", {})
+    return int(env.get("episode_steps", 50))
+
+
 def table(out: Path) -> dict:
     with open(out / "summary.csv", newline="") as f:
         summary = list(csv.DictReader(f))
@@ -91,7 +108,7 @@ def table(out: Path) -> dict:
         with open(out / "members" / f"member_{int(row['member']):03d}.csv", newline="") as f:
             chunks = list(csv.DictReader(f))
         fields = {k: _float(row.get(k)) for k in EVAL}
-        fields.update(member_training(chunks))
+        fields.update(member_training(chunks, _episode_steps(out, int(row["member"]))))
         fields["seed"] = int(row["seed"])
         fields["best_constant_stiffness"] = row.get("best_constant_stiffness", "")
         name = " ".join(str(row[k]) for k in swept) or "all"

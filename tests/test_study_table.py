@@ -14,8 +14,9 @@ SUMMARY += ["eval_held_rate", "eval_random_success_rate", "eval_best_constant_su
 SUMMARY += ["learning_gain", "eval_episode_reward", "eval_overshoot_m", "best_constant_stiffness"]
 
 
-def _write(out, members):
-    """members: (seed, variant, controller, greedy success, [(chunk episodes, success)])."""
+def _write(out, members, every=64):
+    """members: (seed, variant, controller, greedy success, [(chunk episodes, success)]);
+    chunk k ends at iteration every * (k + 1) (the time limit: the thesis's 50)."""
     (out / "members").mkdir(parents=True)
     with open(out / "summary.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=SUMMARY, extrasaction="ignore")
@@ -45,6 +46,7 @@ def _write(out, members):
                     c.writerow(
                         {
                             "chunk": k,
+                            "iteration": every * (k + 1),
                             "episodes": episodes,
                             "success_rate": success,
                             "episode_reward": 2000 * success,
@@ -98,3 +100,17 @@ def test_episodes_to_learn_counts_the_episodes_before_the_first_learned_chunk(tm
     assert math.isclose(r["first_success"]["mean"], (0.1 + 0.95 + 0.1) / 3)
     assert math.isclose(r["last_success"]["mean"], (0.2 + 1.0 + 0.89) / 3)
     assert math.isclose(r["last_success_1_2kg"]["mean"], (0.2 + 1.0 + 0.89) / 3)
+
+
+def test_chunks_before_the_time_limit_are_not_taken_for_learning(tmp_path):
+    # Bug caught: a chunk that ends before the 50-step limit counts only the episodes that
+    # ended by success (its rate is 1 whatever the policy); taking it as "learned at 0
+    # episodes" or as the first chunk's success reports learning where there is none.
+    _write(
+        tmp_path,
+        [(0, "v", "vic", 0.0, [(4, 1.0), (4, 1.0), (4, 1.0), (30, 0.3), (30, 0.95)])],
+        every=16,
+    )
+    r = study_table.table(tmp_path)["v vic"]
+    assert math.isclose(r["first_success"]["mean"], 0.3)  # chunk 4 (iteration 64) is the first
+    assert math.isclose(r["episodes_to_learn"]["mean"], 4 + 4 + 4 + 30)
