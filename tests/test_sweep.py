@@ -215,7 +215,11 @@ def test_program_cut_off_mid_way_goes_on_from_its_partial_checkpoint(tmp_path):
     # the cut came after chunk 2's log line, before its save: the state saved is chunk 1's
     assert ckpt_meta(path)["chunk"] == 0
     said = []
-    rows_b, _, actor_b = sweep.run_group(g, log=said.append, partial=path)
+    # with the programs compiled ahead of time, as `python -m vicjax.sweep --resume` runs them
+    # (a compiled program cannot be traced for the checkpoint's shapes: the CLI's resume once
+    # failed there while the traced one passed)
+    compiled = sweep.compile_group(g)
+    rows_b, _, actor_b = sweep.run_group(g, log=said.append, partial=path, compiled=compiled)
     assert said[0].startswith("  going on from chunk 2/3")
     assert [len(r) for r in rows_b] == [3] * len(rows_a)
     for ra, rb in zip(rows_a, rows_b, strict=True):

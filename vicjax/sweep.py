@@ -197,7 +197,8 @@ def load_partial(path: Path, g: Group, progs: runner.Programs):
     there is none or it was written for other members or settings."""
     if not path.exists():
         return None
-    template = jax.eval_shape(progs.init, g.keys, g.hyper)
+    # the traced init (a compiled program cannot be traced again), for its shapes only
+    template = jax.eval_shape(g.progs.init, g.keys, g.hyper)
     try:
         ts, meta = ckpt.load(path, template)
     except ckpt.CheckpointError:
