@@ -239,3 +239,47 @@ def ckpt_meta(path):
     from vicjax import checkpoint as ckpt
 
     return ckpt.read_meta(path)
+
+
+def test_program_option_runs_that_program_alone_and_resume_does_the_rest(tmp_path, monkeypatch):
+    """`--program 2` trains the sweep's second program alone (only its members written), and
+    `--resume` then runs the first and keeps the second as it was. Catches a `--program`
+    counted from 0 or over the programs left, one that also runs (or drops) the others, and a
+    final write that fails or loses members while only some programs are done. On the fake
+    environment (no MuJoCo)."""
+    from fakes import FakeEnv
+
+    prepare, compile_group = sweep.prepare, sweep.compile_group
+    compiled = []
+
+    def fake_prepare(g):
+        return prepare(g, env=FakeEnv(g[0].config.spec().env))
+
+    def record(g):
+        compiled.append(g.members[0].config.train.checkpoint_every)
+        return compile_group(g)
+
+    monkeypatch.setattr(sweep, "prepare", fake_prepare)
+    monkeypatch.setattr(sweep, "compile_group", record)
+    # two programs that differ in a host setting alone (so they compile to the same code, as
+    # the cut-off test's: shared, not compiled again)
+    grid = 'sweep.grid={"train.checkpoint_every"=[1, 2]}'
+    sets = ["--set", "train.iterations=12", "--set", "train.chunk=4", "--set", grid]
+    second = sweep.group(sweep.expand(vcfg.load(SMOKE, sets[1::2])))[1][0]
+    second = second.config.train.checkpoint_every
+    out = tmp_path / "o"
+    args = ["--config", str(SMOKE), "--out", str(out), *sets]
+    assert sweep.main([*args, "--program", "2"]) == 0
+    assert compiled == [second]
+    with open(out / "summary.csv") as f:
+        first_rows = list(csv.DictReader(f))
+    assert len(first_rows) == 2 and {int(r["train.checkpoint_every"]) for r in first_rows} == {
+        second
+    }
+    assert sweep.main([*args, "--resume"]) == 0
+    assert len(compiled) == 2 and compiled[1] != second
+    with open(out / "summary.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 4
+    assert [r for r in rows if int(r["train.checkpoint_every"]) == second] == first_rows
+    assert sweep.main([*args, "--program", "3"]) == 2

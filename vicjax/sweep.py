@@ -14,6 +14,9 @@ stopped. Within a program, every `train.checkpoint_every` chunks the program's w
 state (all its members) and its rows so far go to `DIR/partial/program_NNN.npz`, which
 `--resume` continues from, exactly (the keys are in the state), and which is deleted once the
 program's outputs are written: an hour-long program cut off loses at most that many chunks.
+`--program N` (repeatable) runs only the N-th program of the sweep, counted from 1 in the
+order the sweep lists them, so that a study longer than one sitting is done a program at a
+time in whatever order fits; DIR's outputs then hold the members done so far.
 Each member's final policy is saved as a run folder (`members/member_NNN/`) that
 `python -m vicjax.evaluate` judges, on either engine.
 
@@ -471,6 +474,14 @@ def main(argv=None) -> int:
         action="store_true",
         help="judge the saved policies of the programs done in --out again (no training)",
     )
+    ap.add_argument(
+        "--program",
+        type=int,
+        action="append",
+        default=[],
+        metavar="N",
+        help="run only the N-th program (from 1; repeatable); the others are left as they are",
+    )
     distributed.add_arguments(ap)
     args = ap.parse_args(argv)
     try:
@@ -478,6 +489,12 @@ def main(argv=None) -> int:
         cfg = vcfg.load(args.config, args.set)
         members = expand(cfg)
         groups = [prepare(g) for g in group(members)]
+        bad = [n for n in args.program if not 1 <= n <= len(groups)]
+        if bad:
+            raise vcfg.ConfigError(
+                f"--program {bad[0]}: this sweep has {len(groups)} program(s), numbered 1 to "
+                f"{len(groups)}"
+            )
     except (vcfg.ConfigError, distributed.UsageError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -486,6 +503,9 @@ def main(argv=None) -> int:
     out = Path(args.out) if args.out else Path("runs") / Path(args.config).stem
     swept = swept_keys(cfg)
     say(f"{len(members)} members in {len(groups)} program(s)")
+    if args.program:
+        groups = [g for n, g in enumerate(groups, 1) if n in args.program]
+        say(f"only program(s) {', '.join(map(str, sorted(set(args.program))))}")
     all_rows: dict[int, list[dict]] = load_done(out, members) if args.resume or args.rejudge else {}
     if args.rejudge:
         n = rejudge(out, groups, all_rows, writer, say)
@@ -534,12 +554,13 @@ def main(argv=None) -> int:
             if partial.parent.exists() and not any(partial.parent.iterdir()):
                 partial.parent.rmdir()
     wall = wall0 + time.perf_counter() - t0
-    rows = [all_rows[m.index] for m in members]
+    done = [m for m in members if m.index in all_rows]  # all of them unless --program
+    rows = [all_rows[m.index] for m in done]
     if writer:
-        write_outputs(out, members, rows, swept, wall, compile_wall)
+        write_outputs(out, done, rows, swept, wall, compile_wall)
         (out / "config.toml").write_text(vcfg.to_toml(cfg))
-        plots.sweep_curves(out, members, rows, swept)
-    say(f"wrote {out / 'summary.csv'} ({len(members)} members, {wall:.1f} s)")
+        plots.sweep_curves(out, done, rows, swept)
+    say(f"wrote {out / 'summary.csv'} ({len(done)} of {len(members)} members, {wall:.1f} s)")
     return 0
 
 
