@@ -282,4 +282,9 @@ def test_program_option_runs_that_program_alone_and_resume_does_the_rest(tmp_pat
         rows = list(csv.DictReader(f))
     assert len(rows) == 4
     assert [r for r in rows if int(r["train.checkpoint_every"]) == second] == first_rows
+    # without --resume the chosen program trains again, and the other's rows stay written
+    assert sweep.main([*args, "--program", "2"]) == 0
+    assert len(compiled) == 3 and compiled[2] == second
+    with open(out / "summary.csv") as f:
+        assert len(list(csv.DictReader(f))) == 4
     assert sweep.main([*args, "--program", "3"]) == 2

@@ -16,7 +16,8 @@ state (all its members) and its rows so far go to `DIR/partial/program_NNN.npz`,
 program's outputs are written: an hour-long program cut off loses at most that many chunks.
 `--program N` (repeatable) runs only the N-th program of the sweep, counted from 1 in the
 order the sweep lists them, so that a study longer than one sitting is done a program at a
-time in whatever order fits; DIR's outputs then hold the members done so far.
+time in whatever order fits; DIR's outputs then hold the members done so far (the other
+programs' finished members are kept, with or without `--resume`).
 Each member's final policy is saved as a run folder (`members/member_NNN/`) that
 `python -m vicjax.evaluate` judges, on either engine.
 
@@ -507,6 +508,10 @@ def main(argv=None) -> int:
         groups = [g for n, g in enumerate(groups, 1) if n in args.program]
         say(f"only program(s) {', '.join(map(str, sorted(set(args.program))))}")
     all_rows: dict[int, list[dict]] = load_done(out, members) if args.resume or args.rejudge else {}
+    if args.program and not all_rows:
+        # the other programs' finished members stay in the outputs; the chosen ones run afresh
+        chosen = {m.index for g in groups for m in g.members}
+        all_rows = {i: r for i, r in load_done(out, members).items() if i not in chosen}
     if args.rejudge:
         n = rejudge(out, groups, all_rows, writer, say)
         done = [m for m in members if m.index in all_rows]
