@@ -507,8 +507,10 @@ def main(argv=None) -> int:
     if args.program:
         groups = [g for n, g in enumerate(groups, 1) if n in args.program]
         say(f"only program(s) {', '.join(map(str, sorted(set(args.program))))}")
-    all_rows: dict[int, list[dict]] = load_done(out, members) if args.resume or args.rejudge else {}
-    if args.program and not all_rows:
+    all_rows: dict[int, list[dict]] = {}
+    if args.resume or args.rejudge:
+        all_rows = load_done(out, members)
+    elif args.program:
         # the other programs' finished members stay in the outputs; the chosen ones run afresh
         chosen = {m.index for g in groups for m in g.members}
         all_rows = {i: r for i, r in load_done(out, members).items() if i not in chosen}
