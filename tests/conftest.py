@@ -1,5 +1,6 @@
 """Shared fixtures and the test session's compilation bookkeeping.
 
+- XLA's CPU backend at LLVM -O1 (see below): the suite's programs compile in less time.
 - One persistent XLA compilation cache for the session and the subprocesses some tests start
   (a program compiled once is loaded, not compiled again). It lives outside the clone, in the
   user's cache folder, so repeated local runs are warm; CI points VICJAX_JAX_CACHE at an
@@ -21,6 +22,16 @@ _cache = os.environ.get("VICJAX_JAX_CACHE") or str(
 os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", _cache)
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES", "0")
+# LLVM at -O1 instead of XLA's -O2 for every program the suite compiles (and the subprocesses
+# it starts inherit): about half of a cold run is XLA:CPU compilation, and -O1 compiles the
+# MJX programs in about 60% of the time with their steps no slower at these batch sizes
+# (measured on the 2-core CPU, 2026-12-18: a cold suite 522 s -> 357 s). Floating-point
+# semantics do not depend on it (LLVM never reassociates without fast-math, which XLA leaves
+# off). -O0 compiles faster still but steps MJX several times slower. Setting the option
+# yourself in XLA_FLAGS keeps yours.
+if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
+    _flags = os.environ.get("XLA_FLAGS", "")
+    os.environ["XLA_FLAGS"] = f"{_flags} --xla_backend_optimization_level=1".strip()
 
 import jax  # noqa: E402
 import numpy as np  # noqa: E402

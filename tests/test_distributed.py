@@ -11,7 +11,8 @@ this machine: local processes stand in for hosts.
   writes alone, to 1e-6 relative (measured: one value of 25 x 4 differs, in its last float32
   bit: a sum over episodes that XLA reduces in another order for a batch of 2 members than of
   4).
-- A process that dies ends the other, non-zero, within 60 s (JAX's heartbeat, 15 s here).
+- A process that dies ends the other, non-zero, within 60 s (JAX's heartbeat, 15 s here),
+  in the middle of the gathering a sweep does after every chunk (tests/_heartbeat_check.py).
 """
 
 import csv
@@ -42,6 +43,12 @@ def _port() -> int:
 
 def _env():
     env = dict(os.environ)
+    # -O0 for these processes (the suite's own programs compile at -O1, tests/conftest.py):
+    # they are compilation and little else, and LLVM's -O1 instruction selection has aborted
+    # on one of the two-process sweep's sharded programs ("Cannot select ...
+    # X86ISD::SUBV_BROADCAST_LOAD", 2026-12-18) where -O0 and -O2 compile it
+    flags = env.get("XLA_FLAGS", "").replace("--xla_backend_optimization_level=1", "")
+    env["XLA_FLAGS"] = f"{flags} --xla_backend_optimization_level=0".strip()
     env["PYTHONPATH"] = os.pathsep.join([str(ROOT), str(ROOT / "tests"), env.get("PYTHONPATH", "")])
     env["PYTHONUNBUFFERED"] = "1"
     return env
@@ -144,19 +151,12 @@ def test_a_two_process_sweep_on_the_c_engine_writes_what_one_process_writes(tmp_
     pair = [
         _spawn(
             _sweep(
-                tmp_path / "two",
-                "--set",
-                "train.devices=2",
-                "--coordinator",
-                f"localhost:{port}",
-                "--num-processes",
-                2,
-                "--process-id",
-                i,
+                tmp_path / "two", "--set", "train.devices=2", "--coordinator",
+                f"localhost:{port}", "--num-processes", 2, "--process-id", i,
             )
-        )  # fmt: skip
+        )
         for i in (0, 1)
-    ]
+    ]  # fmt: skip
     outs = _finish([alone, *pair])
     assert "process 1 of 2: 1 local of 2 devices" in outs[2]
     assert "wrote" not in outs[2]  # process 1 writes nothing
@@ -167,23 +167,22 @@ def test_a_two_process_sweep_on_the_c_engine_writes_what_one_process_writes(tmp_
     assert len(list((tmp_path / "two" / "members").glob("member_*/checkpoints/last.npz"))) == 4
 
 
-def test_a_process_that_dies_ends_the_other_within_a_minute(tmp_path):
-    """Process 1 is killed in the middle of a sweep; process 0 must not wait for it in a
-    collective forever: it ends non-zero within 60 s, saying another process died. Catches a
-    job that hangs when one of its hosts fails."""
+def test_a_process_that_dies_ends_the_other_within_a_minute():
+    """Two processes joined by `vicjax.distributed.initialize` gather an array spread over
+    both in a loop (tests/_heartbeat_check.py: the collective a sweep runs after every chunk);
+    process 1 is killed mid-way, and process 0 must not wait for it in a collective forever:
+    it ends non-zero within 60 s, saying another process died. Catches a job that hangs when
+    one of its hosts fails (JAX's own heartbeat timeout is 100 s: initialize must set ours)."""
     port = _port()
-    args = [
-        "--set", "train.devices=2", "--set", "train.iterations=100000",
-        "--coordinator", f"localhost:{port}", "--num-processes", 2,
-    ]  # fmt: skip
-    p0 = _spawn([*_sweep(tmp_path / "run", *args), "--process-id", 0])
-    p1 = _spawn([*_sweep(tmp_path / "run", *args), "--process-id", 1])
+    check = ROOT / "tests" / "_heartbeat_check.py"
+    p0, p1 = (_spawn([check, port, i]) for i in (0, 1))
     seen = []
-    for line in p0.stdout:  # until training is under way
+    for line in p0.stdout:  # until the two gather together
         seen.append(line)
-        if "chunk 1/" in line:
+        if line.startswith("round 3:"):
             break
     assert p0.poll() is None, "".join(seen)
+    assert seen[-1].strip() == "round 3: [3.0, 4.0]", seen[-1]  # each process's share in it
     p1.kill()
     t0 = time.perf_counter()
     try:

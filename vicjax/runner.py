@@ -255,6 +255,19 @@ def programs(spec: TrainSpec, devices: int = 1) -> Programs:
     return _PROGRAMS[key]
 
 
+def member_programs(spec: TrainSpec, devices: list) -> Programs:
+    """A sweep group's programs for `spec`: its members vmapped in one program, spread over
+    `devices` (from `devices_for`) when there are several. Made once per process, as one
+    run's are: sweeps of equal specs (a test suite's, a notebook's second sweep) share their
+    compiled programs instead of compiling them again."""
+    key = ("members", spec, tuple(devices))
+    if key not in _PROGRAMS:
+        split = parallel.leading(parallel.mesh(devices, "members")) if len(devices) > 1 else None
+        trainer = make_trainer(spec)
+        _PROGRAMS[key] = Programs(trainer, members=True, sharding=split)
+    return _PROGRAMS[key]
+
+
 def devices_for(spec: TrainSpec, devices: int) -> list:
     """The devices `train.devices` asks for (every process's, after
     `distributed.initialize`); refuses what the machine or the engine cannot meet (a

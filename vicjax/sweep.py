@@ -174,11 +174,13 @@ def prepare(members: list[Member], env=None) -> Group:
     hyper = _stack([m.config.hyper() for m in stacked])
     keys = jnp.stack([k[0] for k in run_keys])
     eval_keys = jnp.stack([k[1] for k in run_keys])
-    sharding = None
-    if len(devices) > 1:
-        sharding = parallel.leading(parallel.mesh(devices, "members"))
-        hyper, keys, eval_keys = jax.device_put((hyper, keys, eval_keys), sharding)
-    progs = runner.Programs(make_trainer(cfg.spec(), env=env), members=True, sharding=sharding)
+    if env is None:
+        progs = runner.member_programs(cfg.spec(), devices)
+    else:
+        split = parallel.leading(parallel.mesh(devices, "members")) if len(devices) > 1 else None
+        progs = runner.Programs(make_trainer(cfg.spec(), env=env), members=True, sharding=split)
+    if progs.sharding is not None:
+        hyper, keys, eval_keys = jax.device_put((hyper, keys, eval_keys), progs.sharding)
     return Group(members, progs, hyper, keys, eval_keys, len(stacked) - len(members))
 
 
