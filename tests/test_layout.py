@@ -43,11 +43,19 @@ def test_core_knows_nothing_of_mujoco_or_the_config(name):
     assert not {m for m in _imports(name) if m in bad or m.startswith("mujoco.")}
 
 
-def test_only_the_adapter_imports_brax_flax_or_optax():
+def test_only_the_adapters_import_other_libraries():
+    """The core is vicjax's own; each other library is reached through its adapter alone
+    (Brax, gymnax, SB3; Gymnasium through vicjax.gym). Catches flax or optax creeping into
+    the learner, or an adapter's library imported by a core module."""
+    own = {
+        "brax": {"brax_env"}, "flax": {"gymnax_env"}, "optax": set(), "gymnax": {"gymnax_env"},
+        "stable_baselines3": {"sb3_env"}, "gymnasium": {"gym", "sb3_env"}, "torch": set(),
+        "sbx": set(), "rejax": set(),
+    }  # fmt: skip
     for path in PKG.glob("*.py"):
-        mods = _imports(path.stem)
-        heavy = {m for m in mods if m.split(".")[0] in ("brax", "flax", "optax")}
-        assert not heavy or path.stem == "brax_env", (path.name, heavy)
+        for m in _imports(path.stem):
+            lib = m.split(".")[0]
+            assert lib not in own or path.stem in own[lib], (path.name, m)
 
 
 @pytest.mark.parametrize(

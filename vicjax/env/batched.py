@@ -60,7 +60,12 @@ class Environment:
         if action.shape != want:
             raise ValueError(f"action must have shape {want}, got {action.shape}")
 
-    def _step_and_reset(self, state, action, params):
+    def limited_step(self, state, action, params):
+        """(state, next episode's key): step_env with the time limit applied (terminated,
+        truncated and metrics.done set as `step` sets them), and the key that the next episode
+        of this environment is drawn from; no reset. The one place where the time limit is
+        written: `step` resets from it, and a host-side environment that resets on request
+        (`vicjax.gym`) uses it as it is."""
         key, k_reset = jax.random.split(state.key)
         s = self.step_env(state._replace(key=key), action, params)
         timeout = (s.t >= self.cfg.episode_steps) & ~s.terminated
@@ -68,12 +73,19 @@ class Environment:
         terminated = s.terminated | (timeout & observed)
         truncated = timeout & (not observed)
         done = terminated | truncated
+        s = s._replace(
+            terminated=terminated, truncated=truncated, metrics=s.metrics._replace(done=done)
+        )
+        return s, k_reset
+
+    def _step_and_reset(self, state, action, params):
+        s, k_reset = self.limited_step(state, action, params)
         fresh = self.reset_env(k_reset, params)
-        nxt = jax.tree.map(lambda a, b: jnp.where(done, a, b), fresh, s)
+        nxt = jax.tree.map(lambda a, b: jnp.where(s.metrics.done, a, b), fresh, s)
         return nxt._replace(
             reward=s.reward,
-            terminated=terminated,
-            truncated=truncated,
+            terminated=s.terminated,
+            truncated=s.truncated,
             final_obs=s.obs,
-            metrics=s.metrics._replace(done=done),
+            metrics=s.metrics,
         )
