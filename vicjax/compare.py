@@ -139,10 +139,7 @@ def compare(progs: Programs, actor, hyper: Hyper, key, n: int, levels: int) -> d
     # the best constant over the range, and the oracle per fine mass bin, by mean return
     best = int(grid["reward"].mean(1).argmax())
     best_out = {k: v[best] for k, v in grid.items()}
-    edges = np.arange(
-        math.floor(mass.min() / ORACLE_BIN_KG), math.ceil(mass.max() / ORACLE_BIN_KG) + 1
-    ) * ORACLE_BIN_KG  # fmt: skip
-    fine = np.clip(np.searchsorted(edges, mass, side="right") - 1, 0, len(edges) - 2)
+    edges, fine = fine_mass_bins(mass)
     oracle_idx = np.zeros(len(mass), int)
     oracle_bins = []
     for b in range(len(edges) - 1):
@@ -160,14 +157,8 @@ def compare(progs: Programs, actor, hyper: Hyper, key, n: int, levels: int) -> d
         k_grid = actions * np.asarray(ref.env.code.k_high)[0] * dyn.CM_PER_M
     coarse = np.asarray(mass_bins(mass))  # (E, bins) one-hot of BIN_NAMES
 
-    def rates(o, mask=None):
-        return {
-            k: float(v.mean()) if mask is None else float(v[mask].mean()) if mask.any() else None
-            for k, v in o.items()
-        }
-
     def by_bin(o):
-        return {name: rates(o, coarse[:, b] > 0) for b, name in enumerate(BIN_NAMES)}
+        return _by_bin(o, coarse)
 
     baselines = {"best_constant": best_out, "oracle": oracle_out, "fixed": fixed_out,
                  "random": random_out}  # fmt: skip
@@ -190,22 +181,7 @@ def compare(progs: Programs, actor, hyper: Hyper, key, n: int, levels: int) -> d
                 ]
         per_member.append(
             {
-                "learned": rates(own),
-                "learned_by_mass": by_bin(own),
-                "gain": {
-                    name: {
-                        metric: {
-                            "all": _gain(own[metric], base[metric]),
-                            **{
-                                bn: _gain(own[metric], base[metric], coarse[:, b] > 0)
-                                for b, bn in enumerate(BIN_NAMES)
-                                if (coarse[:, b] > 0).any()
-                            },
-                        }
-                        for metric in ("reward", "held")
-                    }
-                    for name, base in baselines.items()
-                },
+                **judge(own, baselines, mass),
                 "stiffness_by_mass_n_per_m": k_bins,
                 "stiffness_vs_step_n_per_m": k_time,
             }
@@ -237,6 +213,57 @@ def compare(progs: Programs, actor, hyper: Hyper, key, n: int, levels: int) -> d
         "fixed": {**rates(fixed_out), "by_mass": by_bin(fixed_out)},
         "random": {**rates(random_out), "by_mass": by_bin(random_out)},
         "members": per_member,
+    }
+
+
+def fine_mass_bins(mass: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(edges, bin of each episode): the oracle's fine mass bins of ORACLE_BIN_KG over the
+    episodes' masses."""
+    edges = np.arange(
+        math.floor(mass.min() / ORACLE_BIN_KG), math.ceil(mass.max() / ORACLE_BIN_KG) + 1
+    ) * ORACLE_BIN_KG  # fmt: skip
+    fine = np.clip(np.searchsorted(edges, mass, side="right") - 1, 0, len(edges) - 2)
+    return edges, fine
+
+
+def rates(o: dict, mask=None) -> dict:
+    """Means of per-episode outcomes (where mask; None where mask selects nothing)."""
+    return {
+        k: float(v.mean()) if mask is None else float(v[mask].mean()) if mask.any() else None
+        for k, v in o.items()
+    }
+
+
+def _by_bin(o: dict, coarse: np.ndarray) -> dict:
+    return {name: rates(o, coarse[:, b] > 0) for b, name in enumerate(BIN_NAMES)}
+
+
+def judge(own: dict, baselines: dict, mass: np.ndarray) -> dict:
+    """One policy's per-episode outcomes (reward, held, success: arrays over the episodes)
+    against each baseline's on the SAME episodes (`baselines`: name -> outcomes, e.g. those
+    `compare` found): its rates overall and by mass bin, and the paired gain in return and
+    held over every baseline, overall and per mass bin, with 95% CIs."""
+    coarse = np.asarray(mass_bins(np.asarray(mass)))
+    for name, base in baselines.items():
+        if np.shape(base["reward"]) != np.shape(own["reward"]):
+            raise ValueError(f"baseline {name!r} was judged on other episodes than the policy")
+    return {
+        "learned": rates(own),
+        "learned_by_mass": _by_bin(own, coarse),
+        "gain": {
+            name: {
+                metric: {
+                    "all": _gain(own[metric], base[metric]),
+                    **{
+                        bn: _gain(own[metric], base[metric], coarse[:, b] > 0)
+                        for b, bn in enumerate(BIN_NAMES)
+                        if (coarse[:, b] > 0).any()
+                    },
+                }
+                for metric in ("reward", "held")
+            }
+            for name, base in baselines.items()
+        },
     }
 
 

@@ -48,6 +48,12 @@ class GymnaxEnv(environment.Environment):
         self.ur5 = ur5
         self._params = vic_env.EnvParams() if params is None else params
 
+    def __deepcopy__(self, memo):
+        # gymnax's contract: an environment is pure functions, its state and params explicit.
+        # The C engine's host worlds behind it cannot be copied and need not be (rejax deep-
+        # copies its config, this env included): copies share them.
+        return self
+
     @classmethod
     def create(cls, cfg: vic_env.EnvConfig, params: vic_env.EnvParams | None = None):
         return cls(vic_env.UR5Env.create(cfg), params)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import functools
 import itertools
 import math
 import time
@@ -183,6 +184,16 @@ class Programs:
     def spec(self) -> TrainSpec:
         return self.trainer.spec
 
+    def policy_program(self, act):
+        """`Trainer.evaluate_policy` for the policy function `act(params, obs) -> action`,
+        jitted once per function (one run's programs only)."""
+        if self.members:
+            raise ValueError("another policy is evaluated on one run's programs, not a sweep's")
+        cache = self.__dict__.setdefault("_policy_programs", {})
+        if act not in cache:
+            cache[act] = jax.jit(functools.partial(self.trainer.evaluate_policy, act))
+        return cache[act]
+
     def put(self, tree):
         """Host values (a sweep's stacked inputs) on the programs' member sharding, as every
         process holds them; unchanged without one or for one run."""
@@ -330,6 +341,14 @@ def policy(progs: Programs, kind: int, action=None, members: int | None = None) 
     if progs.members:
         p = jax.tree.map(lambda x: jnp.broadcast_to(x, (members, *x.shape)), p)
     return p
+
+
+def policy_rounds(progs: Programs, act, params, hyper: Hyper, key, n: int):
+    """`rounds` for another policy, `act(params, obs) -> action` (one run's programs): the same
+    episodes as `rounds` gives vicjax's own policies for the same key."""
+    fn = progs.policy_program(act)
+    keys = jax.random.split(key, math.ceil(n / progs.spec.num_envs))
+    return [distributed.host(fn(params, k, hyper)) for k in keys]
 
 
 def rounds(progs: Programs, actor, hyper: Hyper, key, n: int, pol: Policy | None = None):

@@ -365,9 +365,6 @@ class Trainer:
         every policy. Reads only the actor: the learner's state (replay included) is never
         copied. One program serves the training's final evaluation, its baselines and
         `vicjax.evaluate`'s plots and videos."""
-        env, p = self.env, hyper.env
-        k_reset, k_policy = jax.random.split(key)
-        s0 = env.reset(k_reset, p)
 
         def act(obs, k):
             greedy = td3_act(actor, obs)
@@ -377,6 +374,19 @@ class Trainer:
             const = jnp.broadcast_to(policy.action.astype(greedy.dtype), greedy.shape)
             by_kind = jnp.stack([greedy, const, random, explore])
             return by_kind[policy.kind]
+
+        return self._evaluate(act, key, hyper)
+
+    def evaluate_policy(self, act: Callable, params, key: jax.Array, hyper: Hyper) -> Evaluation:
+        """Any deterministic policy `act(params, obs) -> action` (a batch of observations in,
+        actions in [-1, 1] out: another library's trained actor) on the episodes of `key`:
+        the same masses, starts and goals that `evaluate` gives every policy for that key."""
+        return self._evaluate(lambda obs, k: act(params, obs), key, hyper)
+
+    def _evaluate(self, act: Callable, key: jax.Array, hyper: Hyper) -> Evaluation:
+        env, p = self.env, hyper.env
+        k_reset, k_policy = jax.random.split(key)
+        s0 = env.reset(k_reset, p)
 
         def record(s, action, nxt):
             return env.frames(nxt, action, p)
