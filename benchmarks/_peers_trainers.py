@@ -52,6 +52,8 @@ VICJAX = {
     "defaults": "experiments/precision_lift/torque_vic.toml",
     # the study's kept config (results/precision_lift/try_error_obs): 1024 envs
     "suited": "results/precision_lift/try_error_obs/config.toml",
+    # on a GPU (MJX): the task's config, written for one GPU
+    "gpu": "experiments/precision_lift/torque_vic.toml",
 }
 
 
@@ -194,6 +196,9 @@ def rejax_td3(setting: str, seed: int, clock, engine: str = "mujoco") -> Trained
             fill_buffer=20_480, learning_rate=3e-4, gamma=GAMMA, exploration_noise=0.2,
             target_noise=0.2, target_noise_clip=0.5, policy_delay=2,
         )  # fmt: skip
+        if setting == "gpu":  # vicjax's GPU config's batch: 4096 worlds, 32 updates of 2048
+            kw.update(num_envs=4096, num_epochs=32, batch_size=2048, buffer_size=1_000_000,
+                      fill_buffer=40_960)  # fmt: skip
         # (its networks stay 64 x 64: rejax 0.1.3's TD3.create_agent writes
         # hidden_layer_sizes=(64, 64) beside **actor_kwargs, so passing widths raises
         # "multiple values for keyword argument 'hidden_layer_sizes'")
@@ -297,6 +302,10 @@ def brax_sac(setting: str, seed: int, clock, engine: str = "mujoco") -> Trained:
                 sac_networks.make_sac_networks, hidden_layer_sizes=HIDDEN
             ),
         )  # fmt: skip
+        if setting == "gpu":  # vicjax's GPU config's batch: 4096 worlds, 32 updates of 2048
+            kw.update(num_timesteps=400_000_000, num_envs=4096, batch_size=2048,
+                      grad_updates_per_step=32, min_replay_size=40_960,
+                      max_replay_size=1_000_000)  # fmt: skip
     fn = functools.partial(sac.train, environment=env, episode_length=env.episode_steps,
                            seed=seed)  # fmt: skip
     act, steps = _brax_run(fn, clock, kw, ppo=False)
@@ -320,6 +329,9 @@ def brax_ppo(setting: str, seed: int, clock, engine: str = "mujoco") -> Trained:
                 value_hidden_layer_sizes=HIDDEN,
             ),
         )  # fmt: skip
+        if setting == "gpu":  # 4096 worlds, Brax's usual MJX batch shape
+            kw.update(num_timesteps=800_000_000, num_envs=4096, batch_size=1024,
+                      num_minibatches=32)  # fmt: skip
     fn = functools.partial(ppo.train, environment=env, episode_length=env.episode_steps,
                            seed=seed)  # fmt: skip
     act, steps = _brax_run(fn, clock, kw, ppo=True)

@@ -106,8 +106,14 @@ class Clock:
 
 
 # ---- the judge ----------------------------------------------------------------------------------
-def task_config(num_envs: int) -> vcfg.Config:
-    return vcfg.with_values(vcfg.load(TASK), {"env.num_envs": num_envs, "env.engine": "mujoco"})
+def task_config(num_envs: int, engine: str = "mujoco") -> vcfg.Config:
+    return vcfg.with_values(vcfg.load(TASK), {"env.num_envs": num_envs, "env.engine": engine})
+
+
+def curve_episodes(engine: str) -> int:
+    """The curve's episodes: 128 on the C engine; on MJX (a GPU) 1024, in the judge's one
+    program (each compiled MJX program costs a minute of the GPU's time)."""
+    return CURVE_EPISODES if engine == "mujoco" else JUDGE_EPISODES
 
 
 def judge_keys():
@@ -116,8 +122,8 @@ def judge_keys():
     return runner.run_keys(0)[1], jax.random.PRNGKey(CURVE_SEED)
 
 
-def _programs(num_envs: int):
-    cfg = task_config(num_envs)
+def _programs(num_envs: int, engine: str = "mujoco"):
+    cfg = task_config(num_envs, engine)
     return runner.programs(cfg.spec()), cfg.hyper()
 
 
@@ -142,19 +148,20 @@ def _vicjax_rounds(progs, hyper, key, n, kind, action=None, controller=None):
     return _outcomes(runner.rounds(progs, actor, hyper, key, n, pol))
 
 
-def baselines() -> dict:
+def baselines(engine: str = "mujoco") -> dict:
     """The study's baselines, per episode, on the judge's and the curve's episodes: the best
     constant and the per-mass oracle constants as the study chose them (its comparison), the
-    thesis's fixed K and random actions. The best constant's and the oracle's means must be
-    the study's own (the same episodes, the same outcomes): checked."""
+    thesis's fixed K and random actions. On the C engine the best constant's and the oracle's
+    means must be the study's own (the same episodes, the same outcomes): checked. On MJX
+    (the GPU's comparison) they differ by the engines' float32/float64 arithmetic."""
     study = json.loads(STUDY.read_text())
     actions = np.asarray(study["grid"]["actions"], np.float32)
     best = study["best_constant"]["index"]
     judge_key, curve_key = judge_keys()
     out = {}
-    for name, key, n in (("judge", judge_key, JUDGE_EPISODES), ("curve", curve_key,
-                                                                 CURVE_EPISODES)):  # fmt: skip
-        progs, hyper = _programs(n)
+    parts = (("judge", judge_key, JUDGE_EPISODES), ("curve", curve_key, curve_episodes(engine)))
+    for name, key, n in parts:
+        progs, hyper = _programs(n, engine)
         t0 = time.perf_counter()
         res = {"best_constant": _vicjax_rounds(progs, hyper, key, n, Policy.CONSTANT,
                                                actions[best])}  # fmt: skip
@@ -181,6 +188,8 @@ def baselines() -> dict:
         out[name] = res
     j = out["judge"]
     for base, field in (("best_constant", "best_constant"), ("oracle", "oracle")):
+        if engine != "mujoco":
+            break
         got, want = j[base]["reward"].mean(), study[field]["reward"]
         if abs(got - want) > 1e-3 * max(1.0, abs(want)):
             raise SystemExit(
@@ -190,8 +199,8 @@ def baselines() -> dict:
     return out
 
 
-def _load_baselines() -> dict:
-    raw = json.loads((OUT / "baselines.json").read_text())
+def _load_baselines(out: Path) -> dict:
+    raw = json.loads((out / "baselines.json").read_text())
     return {
         part: {
             b: {k: np.asarray(v) for k, v in o.items()}
@@ -202,20 +211,21 @@ def _load_baselines() -> dict:
     }
 
 
-def judge_run(trained, clock) -> dict:
+def judge_run(trained, clock, out: Path = OUT, engine: str = "mujoco") -> dict:
     """Every snapshot on the curve episodes; the last one on the judge's, against the
-    baselines (compare.judge)."""
-    base = _load_baselines()
+    baselines in `out` (compare.judge), on `engine`."""
+    base = _load_baselines(out)
     judge_key, curve_key = judge_keys()
     t0 = time.perf_counter()
-    progs, hyper = _programs(CURVE_EPISODES)
+    n_curve = curve_episodes(engine)
+    progs, hyper = _programs(n_curve, engine)
     curve = []
     for s in clock.snapshots:
         o = _outcomes(runner.policy_rounds(progs, trained.act, s["params"], hyper, curve_key,
-                                           CURVE_EPISODES))  # fmt: skip
+                                           n_curve))  # fmt: skip
         means = {k: float(o[k].mean()) for k in ("reward", "held", "success")}
         curve.append({"wall_s": s["wall_s"], "env_steps": s["env_steps"], **means})
-    progs, hyper = _programs(JUDGE_EPISODES)
+    progs, hyper = _programs(JUDGE_EPISODES, engine)
     final = clock.snapshots[-1]
     own = _outcomes(runner.policy_rounds(progs, trained.act, final["params"], hyper, judge_key,
                                          JUDGE_EPISODES))  # fmt: skip
@@ -244,19 +254,21 @@ def versions() -> dict:
     return out
 
 
-def train(trainer: str, setting: str, seed: int, budget: float, out: Path = OUT) -> dict:
+def train(
+    trainer: str, setting: str, seed: int, budget: float, out: Path = OUT, engine: str = "mujoco"
+) -> dict:
     from _peers_trainers import LIBRARY, TRAINERS
 
     dest = out / "runs" / run_name(trainer, setting, seed)
     dest.mkdir(parents=True, exist_ok=True)
     importlib.import_module(LIBRARY[trainer])  # the library's import is not the trainer's time
     clock = Clock(budget)
-    trained = TRAINERS[trainer](setting, seed, clock)
+    trained = TRAINERS[trainer](setting, seed, clock, engine=engine)
     wall = clock.elapsed()
     last = clock.snapshots[-1]
     print(f"{run_name(trainer, setting, seed)}: {last['env_steps']} env steps in "
           f"{last['wall_s']:.0f} s ({wall:.0f} s in all), judging", flush=True)  # fmt: skip
-    judged = judge_run(trained, clock)
+    judged = judge_run(trained, clock, out, engine)
     leaves = jax.tree.leaves(last["params"])
     np.savez(dest / "policy.npz", *[np.asarray(x) for x in leaves])
     record = {
@@ -270,12 +282,12 @@ def train(trainer: str, setting: str, seed: int, budget: float, out: Path = OUT)
         "env_steps_per_s": last["env_steps"] / max(last["wall_s"], 1e-9),
         "looks": clock.looks,
         "info": trained.info,
-        "engine": "mujoco",
-        "machine": f"{os.cpu_count()}-core CPU ({platform.processor() or platform.machine()})",
+        "engine": engine,
+        "machine": machine(),
         "date": date.today().isoformat(),
         "versions": versions(),
         "command": f"python benchmarks/peers.py train {trainer} {setting} {seed} "
-        f"--budget {budget:g}",
+        f"--budget {budget:g}" + ("" if engine == "mujoco" else f" --engine {engine}"),
         **judged,
     }
     (dest / "run.json").write_text(json.dumps(record, indent=1) + "\n")
@@ -286,6 +298,13 @@ def train(trainer: str, setting: str, seed: int, budget: float, out: Path = OUT)
         flush=True,
     )
     return record
+
+
+def machine() -> str:
+    dev = jax.devices()[0]
+    if dev.platform == "gpu":
+        return f"{dev.device_kind}, {os.cpu_count()} CPU cores"
+    return f"{os.cpu_count()}-core CPU ({platform.processor() or platform.machine()})"
 
 
 def runs(budget: float):
@@ -313,13 +332,16 @@ def run_all(budget: float, pause_file: str | None, only: list[str] | None) -> No
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
-    sub.add_parser("baselines")
+    b = sub.add_parser("baselines")
+    b.add_argument("--engine", default="mujoco", choices=("mujoco", "mjx"))
+    b.add_argument("--out", type=Path, default=OUT)
     t = sub.add_parser("train")
     t.add_argument("trainer")
-    t.add_argument("setting", choices=("defaults", "suited"))
+    t.add_argument("setting", choices=("defaults", "suited", "gpu"))
     t.add_argument("seed", type=int)
     t.add_argument("--budget", type=float, default=BUDGET_S)
-    t.add_argument("--out", type=Path, default=OUT, help="(a pilot's folder)")
+    t.add_argument("--out", type=Path, default=OUT, help="(a pilot's, or the GPU's, folder)")
+    t.add_argument("--engine", default="mujoco", choices=("mujoco", "mjx"))
     a = sub.add_parser("all")
     a.add_argument("--budget", type=float, default=BUDGET_S)
     a.add_argument("--pause-file")
@@ -327,19 +349,21 @@ def main(argv=None) -> int:
     sub.add_parser("report")
     args = ap.parse_args(argv)
     if args.cmd == "baselines":
-        res = baselines()
-        OUT.mkdir(parents=True, exist_ok=True)
+        res = baselines(args.engine)
+        args.out.mkdir(parents=True, exist_ok=True)
         js = {part: {b: ({k: v.tolist() for k, v in o.items()} if isinstance(o, dict) else o)
                      for b, o in r.items()} for part, r in res.items()}  # fmt: skip
-        js["command"] = "python benchmarks/peers.py baselines"
-        js["date"] = date.today().isoformat()
-        (OUT / "baselines.json").write_text(json.dumps(js) + "\n")
+        js["command"] = "python benchmarks/peers.py baselines" + (
+            "" if args.engine == "mujoco" else f" --engine {args.engine}"
+        )
+        js["date"], js["engine"], js["machine"] = date.today().isoformat(), args.engine, machine()
+        (args.out / "baselines.json").write_text(json.dumps(js) + "\n")
         for part, r in res.items():
             print(part, {b: round(float(o["reward"].mean()), 3) for b, o in r.items()
                          if isinstance(o, dict)})  # fmt: skip
         return 0
     if args.cmd == "train":
-        train(args.trainer, args.setting, args.seed, args.budget, args.out)
+        train(args.trainer, args.setting, args.seed, args.budget, args.out, args.engine)
         return 0
     if args.cmd == "all":
         run_all(args.budget, args.pause_file, args.only)
