@@ -109,3 +109,18 @@ def test_sweep_of_the_precision_lift_writes_the_comparison(tmp_path):
     assert all(s["reward"]["seeds"] == 2 for s in summary.values())
     assert "| env.controller=vic |" in compare.table(comparison)
     jax.clear_caches()
+
+
+def test_a_schedule_reads_the_time_alone():
+    """compare.schedule_act: the action is the row of the episode's segment, whatever else
+    the observation holds. Catches a schedule that reads the state (the open-loop baseline
+    would then be a feedback policy) and segments counted off by one."""
+    act = compare.schedule_act("rich_error")
+    assert compare.schedule_act("rich_error") is act  # one program for every schedule
+    params = jax.numpy.asarray([[-1.0, -1.0, -1.0], [0.0, 0.5, 1.0], [1.0, 1.0, 1.0]])
+    rng = np.random.default_rng(0)
+    for frac, row in ((0.0, 0), (0.32, 0), (0.34, 1), (0.66, 1), (0.67, 2), (0.98, 2)):
+        for _ in range(3):
+            obs = rng.normal(size=16).astype(np.float32) * 5
+            obs[12] = frac
+            np.testing.assert_array_equal(act(params, obs), params[row])

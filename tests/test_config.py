@@ -187,6 +187,35 @@ def test_sweep_groups_by_eval_episodes_and_uses_each_groups_value():
     assert sorted(g.config.train.eval_episodes for g in groups) == [8, 24]
 
 
+def test_a_policy_is_judged_on_other_episodes_but_never_under_another_contract():
+    """`for_judging` (evaluate --set): the episodes' fields apply and the trained config is
+    left alone; a new value of a contract field (observation, controller, interface, law,
+    stiffness map), a field of another section, an unknown field and a value out of range are
+    refused naming the field. Catches an override dropped, the trained config changed in
+    place, and a policy judged on an observation or stiffness map it never saw."""
+    trained = vcfg.load(SMOKE)
+    judged = vcfg.for_judging(trained, ["env.mass_range=[4.0, 4.0]", 'env.goal="random"'])
+    assert judged.env.mass_range == (4.0, 4.0) and judged.env.goal == "random"
+    assert trained == vcfg.load(SMOKE)
+    assert judged.td3 == trained.td3 and judged.env.obs == trained.env.obs
+    # the trained value itself is no change (written as ints or floats alike)
+    lo, hi = trained.env.k_range
+    assert vcfg.for_judging(trained, [f"env.k_range=[{int(lo)}, {int(hi)}]"]) == trained
+    contract = [k for k, f in vcfg.fields().items() if f.metadata["contract"]]
+    assert set(contract) == {"env.phase", "env.controller", "env.interface", "env.obs",
+                             "env.law", "env.k_range", "env.k_fixed"}  # fmt: skip
+    for bad, field in (
+        ('env.obs="thesis"', "env.obs"),
+        ("env.k_range=[0.0, 8000.0]", "env.k_range"),
+        ('env.controller="fixed"', "env.controller"),
+        ("td3.lr=0.1", "td3.lr"),
+        ("env.nope=1", "env.nope"),
+        ("env.success_dist=-1.0", "env.success_dist"),
+    ):
+        with pytest.raises(vcfg.ConfigError, match=field.replace(".", r"\.")):
+            vcfg.for_judging(trained, [bad])
+
+
 def test_derived_values_are_not_written_back():
     """Catches the spec or hyper writing derived values into the user's sections."""
     cfg = vcfg.load(SMOKE)

@@ -299,6 +299,12 @@ def test_error_observation_is_the_goal_error_in_centimetres():
     obs = np.asarray(err_env.observe(d0, goal, a, t))
     np.testing.assert_allclose(obs[:13], rich, atol=1e-7)
     np.testing.assert_allclose(obs[13:], [0.3, -2.0, 5.0], atol=1e-4)
+    # the time a schedule reads (compare's open-loop baselines): catches the wrong entry
+    steps = env.cfg.episode_steps
+    for o, mode in ((rich, "rich"), (obs, "rich_error")):
+        assert float(E.UR5Env.obs_fraction(o, mode)) == pytest.approx(7 / steps)
+    with pytest.raises(ValueError, match="no time"):
+        E.UR5Env.obs_fraction(obs[:6], "thesis")
 
 
 def test_core_never_imports_flax_optax_brax():

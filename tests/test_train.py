@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from vicjax import checkpoint, tb
+from vicjax import config as vcfg
 from vicjax import train as vtrain
 
 from conftest import SMOKE
@@ -225,6 +226,18 @@ def test_evaluate_cli_writes_eval_and_plots(smoke_run, tmp_path, capsys):
     capsys.readouterr()
     assert evaluate.main([*args, "--constant", "1.5"]) == 2
     assert "--constant" in capsys.readouterr().err
+    # --set: other episodes for the same policy (catches the override dropped: 8 episodes of
+    # 1-4 kg would fill more than one bin) and a contract field let through
+    heavy = tmp_path / "heavy"
+    args = [str(out), "--episodes", "8", "--out", str(heavy), "--no-baselines"]
+    assert evaluate.main([*args, "--set", "env.mass_range=[3.9, 3.9]"]) == 0
+    ev = json.loads((heavy / "eval.json").read_text())
+    assert set(ev["success_by_mass"]) == {"3_4kg"} and ev["judged_with"]
+    assert vcfg.load(heavy / "eval_config.toml").env.mass_range == (3.9, 3.9)
+    capsys.readouterr()
+    assert evaluate.main([*args, "--set", 'env.obs="thesis"']) == 2
+    err = capsys.readouterr().err
+    assert "env.obs" in err and len(err.strip().splitlines()) == 1
 
 
 def test_evaluate_judges_the_policy_in_the_other_engine(smoke_run, tmp_path, capsys):

@@ -27,6 +27,7 @@ environment to be the same apart from the controller (checked: `ValueError` nami
 
 from __future__ import annotations
 
+import functools
 import math
 
 import jax
@@ -35,6 +36,7 @@ import numpy as np
 
 from vicjax import distributed, runner
 from vicjax import dynamics as dyn
+from vicjax.env import UR5Env
 from vicjax.runner import Programs
 from vicjax.trainer import BIN_NAMES, MASS_BINS, Hyper, Policy, mass_bins
 
@@ -214,6 +216,22 @@ def compare(progs: Programs, actor, hyper: Hyper, key, n: int, levels: int) -> d
         "random": {**rates(random_out), "by_mass": by_bin(random_out)},
         "members": per_member,
     }
+
+
+@functools.cache
+def schedule_act(obs_mode: str):
+    """An open-loop stiffness schedule as a policy `act(params, obs)` for `runner.policy_rounds`:
+    params is (S, act_dim), one constant action per segment of S equal segments of the episode,
+    chosen by the elapsed fraction alone (`UR5Env.obs_fraction`): it never reads the state. One
+    function per observation mode, so every schedule of a search shares one program."""
+
+    def act(params, obs):
+        frac = UR5Env.obs_fraction(obs, obs_mode)
+        segments = params.shape[0]
+        seg = jnp.clip(jnp.floor(frac * segments).astype(jnp.int32), 0, segments - 1)
+        return params[seg]
+
+    return act
 
 
 def fine_mass_bins(mass: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

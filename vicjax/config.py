@@ -38,10 +38,15 @@ class ConfigError(ValueError):
     """A config that cannot run; the message names the field or file and what is allowed."""
 
 
-def _f(default, role, lo=None, hi=None, *, lo_open=False, hi_open=False, choices=None, doc=""):
-    """A config field: its default, role and allowed values, declared once."""
+def _f(
+    default, role, lo=None, hi=None, *, lo_open=False, hi_open=False, choices=None, doc="",
+    contract=False,
+):  # fmt: skip
+    """A config field: its default, role and allowed values, declared once. `contract`: the
+    field is part of a trained policy's contract (what its observation holds, what its action
+    means), so a policy is judged only with the value it was trained with (`for_judging`)."""
     meta = {"role": role, "lo": lo, "hi": hi, "lo_open": lo_open, "hi_open": hi_open}
-    meta.update(choices=choices, doc=doc)
+    meta.update(choices=choices, doc=doc, contract=contract)
     return dataclasses.field(default=default, metadata=meta)
 
 
@@ -58,10 +63,10 @@ CODE_K_LIMIT = 150.0
 
 @dataclasses.dataclass(frozen=True)
 class EnvSection:
-    phase: str = _f("lift", "static", choices=vic_env.TASKS)
-    controller: str = _f("vic", "traced", choices=dyn.CONTROLLERS)
-    interface: str = _f("admittance", "static", choices=robot.INTERFACES)
-    obs: str = _f("thesis", "static", choices=vic_env.OBS_MODES)
+    phase: str = _f("lift", "static", choices=vic_env.TASKS, contract=True)
+    controller: str = _f("vic", "traced", choices=dyn.CONTROLLERS, contract=True)
+    interface: str = _f("admittance", "static", choices=robot.INTERFACES, contract=True)
+    obs: str = _f("thesis", "static", choices=vic_env.OBS_MODES, contract=True)
     goal: str = _f("thesis", "static", choices=vic_env.GOAL_MODES)
     num_envs: int = _f(16, "static", 1, 1 << 20)
     control_dt: float = _f(
@@ -73,7 +78,7 @@ class EnvSection:
     episode_steps: int = _f(50, "static", 1, 10_000)
     ik_iters: int = _f(8, "static", 1, 100)
     law: str = _f(
-        "thesis_text", "static", choices=dyn.LAWS,
+        "thesis_text", "static", choices=dyn.LAWS, contract=True,
         doc="the admittance law: the thesis's equations in SI (SPEC 2) or its code (SPEC 2b)",
     )  # fmt: skip
     servo: str = _f(
@@ -89,11 +94,13 @@ class EnvSection:
     # The law's constants. thesis_code reads them in the code's units: positions in cm, so K
     # and K_a are per cm (x 100 for N/m) while D = xi K and D_a = xi K_a act on m/s.
     k_range: tuple[float, float] = _f(
-        (-1200.0, 1200.0), "traced", -1e5, 1e5,
+        (-1200.0, 1200.0), "traced", -1e5, 1e5, contract=True,
         doc="K at action -1, +1 of vic and pd: N/m; thesis_code: per cm and symmetric, K = k a "
         "(code: +-12 lift, +-6 approach, +-60 pd lift)",
     )  # fmt: skip
-    k_fixed: float = _f(480.0, "traced", -1e5, 1e5, doc="fixed's K: N/m; thesis_code per cm (4.8)")
+    k_fixed: float = _f(
+        480.0, "traced", -1e5, 1e5, contract=True, doc="fixed's K: N/m; thesis_code per cm (4.8)"
+    )
     k_rot: float = _f(
         50.0, "traced", 0.0, 1e4, doc="rotational K (never reaches thesis_code's p_c)"
     )
@@ -495,6 +502,32 @@ def as_raw(cfg: Config) -> dict:
 def with_values(cfg: Config, settings: dict[str, Any]) -> Config:
     """cfg with "section.key" = value settings applied and validated (cfg is not changed)."""
     return from_dict(as_raw(cfg), [f"{k}={toml_value(v)}" for k, v in settings.items()])
+
+
+def for_judging(trained: Config, overrides: typing.Sequence[str]) -> Config:
+    """The config a trained policy is judged under: `trained` with `--set env.key=value`
+    overrides of the episodes (masses, goal, engine, tolerances, ...), validated as any config.
+    Refuses, naming the field, a section other than [env] (training settings mean nothing to a
+    trained policy) and a new value of a `contract` field (what the policy observes or what its
+    action means: another observation or stiffness map is another policy)."""
+    raw = as_raw(trained)
+    for text in overrides:
+        section, key, value = parse_override(text)
+        if section != "env":
+            raise ConfigError(f"{section}.{key}: a trained policy is judged with [env] fields only")
+        field = fields().get(f"env.{key}")
+        if field is None:
+            continue  # from_dict names it with the allowed keys
+        if field.metadata["contract"]:
+            was = raw["env"][key]
+            new = list(value) if isinstance(value, list | tuple) else value
+            if new != was:
+                raise ConfigError(
+                    f"env.{key} = {toml_value(value)}: the policy was trained with "
+                    f"{toml_value(was)}, and env.{key} is part of what it observes or what its "
+                    f"action means (judge with the trained value)"
+                )
+    return from_dict(raw, overrides)
 
 
 def load(path: str | Path, overrides: typing.Sequence[str] = ()) -> Config:

@@ -17,6 +17,12 @@ from the run's seed, whatever the engine), `eval.json` names the engine, and `si
 puts both engines side by side on those episodes (success, held, final error per axis, per
 mass bin, and the paired difference with its 95% CI), also printed as a table.
 
+`--set env.key=value` (repeatable, TOML values) judges the policy on other episodes than it
+trained on: exact masses (`env.mass_range=[4.0,4.0]`), masses outside training, another goal,
+other tolerances; the fields that make up the policy's contract (its observation, its
+controller, interface, law and stiffness map) are refused, naming the field
+(`config.for_judging`). The resolved config judged goes to `eval_config.toml` beside eval.json.
+
 `--constant A [A A]` judges the run's controller under one constant action (in [-1, 1], one
 for every axis or one per axis) instead of its actor, on the same episodes: what that
 controller can do at best or at a bound, beside what it learned.
@@ -63,6 +69,13 @@ def main(argv=None) -> int:
         default=None,
         help="the physics engine to judge the policy in (default: the one it was trained in)",
     )
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="env.KEY=VALUE",
+        help="judge on other episodes: an [env] field that leaves the policy's contract alone",
+    )
     ap.add_argument("--episodes", type=int, default=None)
     ap.add_argument("--checkpoint", default=None, help="default: RUN_DIR/checkpoints/last.npz")
     ap.add_argument("--out", default=None, help="where eval.json and the PNGs go (default RUN_DIR)")
@@ -91,8 +104,10 @@ def main(argv=None) -> int:
             raise vcfg.ConfigError(f"--constant takes 1 or 3 actions in [-1, 1], got {c}")
         run = runner.restore(args.run_dir, args.checkpoint)
         trained = run.config
-        engine = args.engine or trained.env.engine
-        cfg = vcfg.with_values(trained, {"env.engine": engine})
+        cfg = vcfg.for_judging(trained, args.set)
+        if args.engine:
+            cfg = vcfg.with_values(cfg, {"env.engine": args.engine})
+        engine = cfg.env.engine
     except (vcfg.ConfigError, ckpt.CheckpointError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -112,9 +127,13 @@ def main(argv=None) -> int:
     result = runner.eval_report(sums, cfg.env)
     result["trained_engine"] = trained.env.engine
     result["policy"] = "learned" if action is None else {"constant_action": action.tolist()}
+    result["judged_with"] = list(args.set)
+    (out / "eval_config.toml").write_text(vcfg.to_toml(cfg))
     if engine != trained.env.engine:
-        own = runner.programs(trained.spec())
-        _, own_ends = runner.episodes(own, run.actor, trained.hyper(), k_eval, episodes, pol)
+        # the same episodes in the engine it trained in (any --set kept)
+        home = vcfg.with_values(cfg, {"env.engine": trained.env.engine})
+        own = runner.programs(home.spec())
+        _, own_ends = runner.episodes(own, run.actor, home.hyper(), k_eval, episodes, pol)
         both = runner.side_by_side({trained.env.engine: own_ends, engine: ends})
         (out / "sim_to_sim.json").write_text(json.dumps(both, indent=2) + "\n")
         print(runner.side_by_side_table(both))

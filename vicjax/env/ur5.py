@@ -258,6 +258,14 @@ class UR5Env(Environment):
         lo, hi = jnp.asarray(WORKSPACE_LOW), jnp.asarray(WORKSPACE_HIGH)
         return lo + (obs[..., :3] + 1.0) * (hi - lo) / 2.0
 
+    @staticmethod
+    def obs_fraction(obs, obs_mode: str):
+        """The elapsed fraction of the episode an observation carries ("rich" and
+        "rich_error": after p, x_d, pdot and the previous action); "thesis" carries none."""
+        if obs_mode == "thesis":
+            raise ValueError("env.obs = 'thesis' carries no time (a schedule needs rich*)")
+        return obs[..., 12]
+
     def observe(self, d: Physics, goal, prev_action, t):
         """thesis: [p, x_d] scaled over the workspace to [-1, 1]; rich adds pdot (m/s), the
         previous action and the elapsed fraction of the episode; rich_error adds the goal

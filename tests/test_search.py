@@ -1,0 +1,60 @@
+"""vicjax.search: the compass search that finds the strongest constant and schedule baselines.
+Pure NumPy: fast, no engine."""
+
+import numpy as np
+import pytest
+
+from vicjax.search import compass
+
+
+def _recording(f):
+    calls = []
+
+    def evaluate(points):
+        calls.append(np.array(points))
+        return np.array([f(p) for p in points])
+
+    return evaluate, calls
+
+
+def test_compass_finds_the_optimum_to_its_resolution_inside_the_box():
+    """A concave quadratic with its peak inside the box: found to within min_step on every
+    axis, every point scored in the box, each batch at most the 2 D neighbours. Catches a
+    step halved on success (it stalls far from the peak), a sign flipped (it descends) and a
+    batch of one point at a time."""
+    peak = np.array([3100.0, 2450.0, 5210.0])
+    f = lambda x: -np.sum(((x - peak) / 1000.0) ** 2)  # noqa: E731
+    evaluate, calls = _recording(f)
+    res = compass(evaluate, [4000.0] * 3, 1000.0, 50.0, 0.0, 8000.0)
+    assert np.all(np.abs(res.x - peak) <= 50.0), res.x
+    assert res.value == pytest.approx(f(res.x)) and res.value > res.start_value
+    pts = np.concatenate(calls)
+    assert np.all(pts >= 0.0) and np.all(pts <= 8000.0)
+    assert max(len(c) for c in calls) <= 6 and res.batches == len(calls)
+    assert res.evals == len(pts) and len(set(map(tuple, pts))) == len(pts)  # none scored twice
+    values = [v for _, v in res.path]
+    assert values == sorted(values) and len(set(values)) == len(values)  # strictly better
+
+
+def test_compass_never_returns_a_point_worse_than_its_start():
+    """x0 at a peak: every neighbour is worse, so the result is x0 itself. Catches a search
+    that moves to the best neighbour whether or not it beats the current point."""
+    f = lambda x: -np.sum(np.abs(x - 1.0))  # noqa: E731
+    res = compass(_recording(f)[0], [1.0, 1.0], 0.5, 0.1, -5.0, 5.0)
+    np.testing.assert_array_equal(res.x, [1.0, 1.0])
+    assert res.value == res.start_value == 0.0
+
+
+def test_compass_stays_in_the_box_and_in_its_budget():
+    """A peak outside the box: the result sits on the bound; `max_evals` is never exceeded;
+    a bad evaluate or start is refused. Catches unclipped steps and a budget counted per batch."""
+    f = lambda x: float(x[0])  # noqa: E731
+    res = compass(_recording(f)[0], [0.0], 1.0, 0.01, -1.0, 2.5)
+    assert res.x[0] == 2.5
+    evaluate, calls = _recording(lambda x: -np.sum(x**2))
+    res = compass(evaluate, [5.0] * 4, 0.001, 1e-6, -10.0, 10.0, max_evals=20)
+    assert res.evals <= 20 and sum(len(c) for c in calls) == res.evals
+    with pytest.raises(ValueError, match="shape"):
+        compass(lambda p: np.zeros(len(p) + 1), [0.0], 1.0, 0.1, -1.0, 1.0)
+    with pytest.raises(ValueError, match="outside"):
+        compass(evaluate, [11.0], 1.0, 0.1, -10.0, 10.0)

@@ -1,0 +1,89 @@
+"""Derivative-free search for the strongest baselines a learned stiffness is judged against.
+
+Owns the search (issue 32): a compass (pattern) search over a box, for the best constant
+stiffness (K_x, K_y, K_z untied) and the best open-loop schedule (one stiffness per axis per
+segment of the episode). It knows nothing of MuJoCo or of episodes: `evaluate(points)` takes a
+(P, D) batch of candidate points and returns their (P,) scores (higher is better), so the
+caller can spread a batch over a program's member slots and pay one round of episodes for
+several candidates (`vicjax.compare` does). Every point it returns was scored by `evaluate`;
+it moves only to a strictly better point, so its result is never worse than its start.
+
+The search: from `x0` with step `step` (per dimension), score the 2 D neighbours x +- step e_i
+(clipped to the box); move to the best if it beats the current point, otherwise halve the
+step; stop when every step is below `min_step` or `max_evals` points were scored.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+
+import numpy as np
+
+
+@dataclasses.dataclass(frozen=True)
+class SearchResult:
+    x: np.ndarray  # (D,) the best point scored
+    value: float  # its score
+    start_value: float  # the score of x0
+    evals: int  # points scored (x0 included)
+    batches: int  # calls of evaluate
+    path: tuple  # ((x, value), ...) every accepted point, x0 first
+
+
+def compass(
+    evaluate: Callable[[np.ndarray], np.ndarray],
+    x0,
+    step,
+    min_step,
+    lo,
+    hi,
+    max_evals: int = 10_000,
+) -> SearchResult:
+    """Compass search of `evaluate` over the box [lo, hi] (see the module docstring)."""
+    x = np.asarray(x0, np.float64).copy()
+    d = x.size
+    step = np.broadcast_to(np.asarray(step, np.float64), (d,)).copy()
+    min_step = np.broadcast_to(np.asarray(min_step, np.float64), (d,))
+    lo = np.broadcast_to(np.asarray(lo, np.float64), (d,))
+    hi = np.broadcast_to(np.asarray(hi, np.float64), (d,))
+    if np.any(step <= 0) or np.any(min_step <= 0):
+        raise ValueError("compass: step and min_step must be positive")
+    if np.any(x < lo) or np.any(x > hi):
+        raise ValueError(f"compass: x0 {x.tolist()} is outside the box [{lo}, {hi}]")
+
+    def score(points: np.ndarray) -> np.ndarray:
+        v = np.asarray(evaluate(points), np.float64)
+        if v.shape != (len(points),):
+            raise ValueError(f"evaluate returned shape {v.shape} for {len(points)} points")
+        return v
+
+    value = float(score(x[None])[0])
+    start, evals, batches = value, 1, 1
+    path = [(x.copy(), value)]
+    seen = {tuple(x)}
+    while np.any(step >= min_step) and evals < max_evals:
+        cand = []
+        for i in range(d):
+            if step[i] < min_step[i]:
+                continue
+            for s in (1.0, -1.0):
+                y = x.copy()
+                y[i] = np.clip(y[i] + s * step[i], lo[i], hi[i])
+                if tuple(y) not in seen:
+                    cand.append(y)
+        cand = cand[: max_evals - evals]
+        if not cand:
+            step = step / 2.0
+            continue
+        pts = np.stack(cand)
+        v = score(pts)
+        evals, batches = evals + len(pts), batches + 1
+        seen.update(tuple(p) for p in pts)
+        j = int(np.argmax(v))
+        if v[j] > value:
+            x, value = pts[j].copy(), float(v[j])
+            path.append((x.copy(), value))
+        else:
+            step = step / 2.0
+    return SearchResult(x, value, start, evals, batches, tuple(path))
