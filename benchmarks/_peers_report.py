@@ -82,7 +82,83 @@ def summarise(out: Path) -> dict:
         },
         "rows": table,
         "runs": {k: [(r["seed"], r["curve"]) for r in v] for k, v in rows.items()},
+        "records": {k: [(r["seed"], r) for r in v] for k, v in rows.items()},
     }
+
+
+AT_MIN = (1, 2, 5, 10, 15)  # the equal-wall-clock table's times
+
+
+def at_wall(curve: list[dict], seconds: float):
+    """The curve's return at `seconds` of wall clock: its last snapshot taken by then (None
+    before the first); snapshots are the policies a user would have had at that time."""
+    taken = [p for p in curve if p["wall_s"] <= seconds + 1e-6]
+    return taken[-1]["reward"] if taken else None
+
+
+def difference(a, b) -> dict:
+    """mean(a) - mean(b) over seeds with a Welch 95% CI; with one seed on a side that side's
+    spread is unknown and the CI is the other side's alone (`spread_of` says whose)."""
+    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    d = float(a.mean() - b.mean())
+    va = a.var(ddof=1) / a.size if a.size > 1 else 0.0
+    vb = b.var(ddof=1) / b.size if b.size > 1 else 0.0
+    parts = [(v, n) for v, n in ((va, a.size), (vb, b.size)) if n > 1]
+    if not parts:
+        return {"mean": d, "ci95": [float("nan")] * 2, "spread_of": "none"}
+    se2 = va + vb
+    df = se2**2 / sum(v**2 / (n - 1) for v, n in parts) if se2 > 0 else 1e9
+    from scipy import stats
+
+    half = float(stats.t.ppf(0.975, df) * np.sqrt(se2))
+    who = "both" if len(parts) == 2 else ("vicjax" if a.size > 1 else "peer")
+    return {"mean": d, "ci95": [d - half, d + half], "spread_of": who, "df": float(df)}
+
+
+def aims(s: dict, runs: dict) -> dict:
+    """The issue's aims, from the rows: (1) vicjax's wall clock to the best constant's return
+    against the fastest peer's (means over seeds, runs that never reach it left out and
+    counted); (2) vicjax's final return against each peer's better setting, over seeds."""
+    rows = s["rows"]
+    mine = rows.get("vicjax_td3/suited")
+    if mine is None:
+        return {}
+
+    def reach(row):
+        got = [x for x in row["reach_best_constant_s"] if x is not None]
+        return (float(np.mean(got)) if got else None), len(row["seeds"]) - len(got)
+
+    peers = {k: r for k, r in rows.items() if r["trainer"] != "vicjax_td3"}
+    reached = {k: reach(r) for k, r in peers.items()}
+    fastest = min((k for k in reached if reached[k][0] is not None),
+                  key=lambda k: reached[k][0], default=None)  # fmt: skip
+    own, own_never = reach(mine)
+    out = {"reach": {"vicjax_s": own, "vicjax_never": own_never, "fastest_peer": fastest,
+                     "fastest_peer_s": reached[fastest][0] if fastest else None}}  # fmt: skip
+    if fastest and own is not None:
+        out["reach"]["ratio"] = own / reached[fastest][0]
+        out["reach"]["met"] = bool(out["reach"]["ratio"] <= 0.2)
+    final = {}
+    vic = [r["final"]["learned"]["reward"] for _, r in sorted(runs["vicjax_td3/suited"])]
+    by_trainer: dict[str, str] = {}
+    for k, r in peers.items():  # each peer's better setting: the higher mean final return
+        t = r["trainer"]
+        if t not in by_trainer or r["return"]["mean"] > rows[by_trainer[t]]["return"]["mean"]:
+            by_trainer[t] = k
+    for t, k in by_trainer.items():
+        theirs = [r["final"]["learned"]["reward"] for _, r in sorted(runs[k])]
+        d = difference(vic, theirs)
+        d["met"] = bool(d["mean"] >= 0.0)
+        d["setting"] = rows[k]["setting"]
+        final[t] = d
+    out["final_return"] = final
+    at = {}
+    for k, rs in runs.items():
+        at[k] = {f"{m}min": over_seeds([at_wall(r["curve"], 60 * m) for _, r in rs])
+                 if all(at_wall(r["curve"], 60 * m) is not None for _, r in rs) else None
+                 for m in AT_MIN}  # fmt: skip
+    out["return_at_wall"] = at
+    return out
 
 
 def _ci(x: dict, fmt: str = "{:+.1f}") -> str:
@@ -131,7 +207,7 @@ def figure(s: dict, path: Path) -> None:
     best = s["baselines"]["curve_best_constant_return"]
     for key, runs in s["runs"].items():
         trainer, setting = key.split("/")
-        style = "-" if setting == "suited" else ":"
+        style = {"suited": "-", "defaults": ":"}.get(setting, "--")
         for i, (_, curve) in enumerate(sorted(runs)):
             wall = [p["wall_s"] / 60 for p in curve]
             steps = [p["env_steps"] for p in curve]
@@ -161,12 +237,48 @@ def figure(s: dict, path: Path) -> None:
     plt.close(fig)
 
 
+def aims_markdown(a: dict) -> str:
+    if not a:
+        return ""
+    r = a["reach"]
+    lines = ["", "Aim 1 (vicjax reaches the best constant's return in at most a fifth of the "
+             "fastest peer's wall clock): "]  # fmt: skip
+    if "ratio" in r:
+        trainer, setting = r["fastest_peer"].split("/")
+        lines[-1] += (
+            f"vicjax {r['vicjax_s']:.0f} s, fastest peer {NAMES[trainer]} ({setting}) "
+            f"{r['fastest_peer_s']:.0f} s: ratio {r['ratio']:.2f}, "
+            f"{'met' if r['met'] else 'not met'}."
+        )
+    lines += [
+        "",
+        "Aim 2 (vicjax's final return at least every peer's, over seeds; Welch 95% CI):",
+        "",
+        "| peer (its better setting) | vicjax minus peer | CI from | met |",
+        "|---|---|---|---|",
+    ]
+    for t, d in a["final_return"].items():
+        lo, hi = d["ci95"]
+        lines.append(f"| {NAMES[t]} ({d['setting']}) | {d['mean']:+.1f} [{lo:+.1f}, {hi:+.1f}] "
+                     f"| {d['spread_of']}'s seeds | {'yes' if d['met'] else 'no'} |")  # fmt: skip
+    lines += ["", "Return at equal wall clock (curve episodes; the last snapshot by then, mean "
+              "over seeds):", "",
+              "| trainer | setting | " + " | ".join(f"{m} min" for m in AT_MIN) + " |",
+              "|---|---|" + "---|" * len(AT_MIN)]  # fmt: skip
+    for k, row in a["return_at_wall"].items():
+        t, setting = k.split("/")
+        cells = ["-" if x is None else f"{x['mean']:.1f}" for x in row.values()]
+        lines.append(f"| {NAMES[t]} | {setting} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def report(out: Path) -> dict:
     s = summarise(out)
+    s["aims"] = aims(s, s["records"])
     (out / "peers.json").write_text(
-        json.dumps({k: v for k, v in s.items() if k != "runs"}, indent=1) + "\n"
+        json.dumps({k: v for k, v in s.items() if k not in ("runs", "records")}, indent=1) + "\n"
     )
-    md = markdown(s)
+    md = markdown(s) + "\n" + aims_markdown(s["aims"])
     (out / "table.md").write_text(md + "\n")
     figure(s, out / "curves.png")
     print(md)

@@ -54,11 +54,21 @@ VICJAX = {
     "suited": "results/precision_lift/try_error_obs/config.toml",
     # on a GPU (MJX): the task's config, written for one GPU
     "gpu": "experiments/precision_lift/torque_vic.toml",
+    # not a setting of its own but the test of why SB3 TD3 learns faster on the CPU: the kept
+    # config run with SB3 TD3's suited loop (32 worlds, 8 updates of 256 after each step of
+    # them, 10,000 steps of warm-up, explore noise 0.2, buffer 10^6): SB3's update-to-data
+    # ratio (1 update of 256 per 4 env steps; the kept config's is 16 of 1024 per 1024)
+    "sb3_loop": "results/precision_lift/try_error_obs/config.toml",
 }
+VICJAX_SET = {
+    "sb3_loop": ["env.num_envs=32", "td3.batch_size=256", "td3.updates_per_iteration=8",
+                 "td3.warmup_steps=10000", "td3.buffer_size=1000000", "train.chunk=100"],
+}  # fmt: skip
 
 
 def vicjax_td3(setting: str, seed: int, clock, engine: str = "mujoco") -> Trained:
-    cfg = vcfg.load(VICJAX[setting], [f"train.seed={seed}", f'env.engine="{engine}"'])
+    sets = [*VICJAX_SET.get(setting, []), f"train.seed={seed}", f'env.engine="{engine}"']
+    cfg = vcfg.load(VICJAX[setting], sets)
     spec, hyper = cfg.spec(), cfg.hyper()
     k_init, _ = runner.run_keys(seed)
     progs = runner.programs(spec).compile(k_init, hyper)
@@ -72,7 +82,7 @@ def vicjax_td3(setting: str, seed: int, clock, engine: str = "mujoco") -> Traine
         last = c.seconds
     return Trained(
         act=td3_act, env_steps=clock.env_steps,
-        info={"config": VICJAX[setting], "num_envs": spec.num_envs, "chunk_s": last,
+        info={"config": VICJAX[setting], "set": sets, "num_envs": spec.num_envs, "chunk_s": last,
               "compile_s": progs.compile_s},
     )  # fmt: skip
 

@@ -235,7 +235,10 @@ def judge_run(trained, clock, out: Path = OUT, engine: str = "mujoco") -> dict:
     baselines_j = {k: {m: v[m] for m in ("reward", "held", "success")}
                    for k, v in base["judge"].items()}  # fmt: skip
     verdict = compare.judge(own, baselines_j, mass)
-    return {"curve": curve, "final": verdict, "judge_s": time.perf_counter() - t0}
+    # per episode, so two trainers' final policies pair on the same episodes
+    per_episode = {k: np.asarray(own[k]).round(4).tolist() for k in ("reward", "held")}
+    return {"curve": curve, "final": verdict, "per_episode": per_episode,
+            "judge_s": time.perf_counter() - t0}  # fmt: skip
 
 
 # ---- one run ------------------------------------------------------------------------------------
@@ -259,6 +262,8 @@ def train(
 ) -> dict:
     from _peers_trainers import LIBRARY, TRAINERS
 
+    if setting == "sb3_loop" and trainer != "vicjax_td3":
+        raise SystemExit("sb3_loop is vicjax TD3 run with SB3 TD3's suited loop")
     dest = out / "runs" / run_name(trainer, setting, seed)
     dest.mkdir(parents=True, exist_ok=True)
     importlib.import_module(LIBRARY[trainer])  # the library's import is not the trainer's time
@@ -337,7 +342,7 @@ def main(argv=None) -> int:
     b.add_argument("--out", type=Path, default=OUT)
     t = sub.add_parser("train")
     t.add_argument("trainer")
-    t.add_argument("setting", choices=("defaults", "suited", "gpu"))
+    t.add_argument("setting", choices=("defaults", "suited", "gpu", "sb3_loop"))
     t.add_argument("seed", type=int)
     t.add_argument("--budget", type=float, default=BUDGET_S)
     t.add_argument("--out", type=Path, default=OUT, help="(a pilot's, or the GPU's, folder)")
