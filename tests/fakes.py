@@ -88,3 +88,28 @@ class MassFakeEnv(FakeEnv):
         ret = state.ret + reward
         m = s.metrics._replace(mass=state.mass, episode_return=ret, held=miss < 0.3)
         return s._replace(reward=reward, ret=ret, metrics=m, terminated=jnp.zeros((), bool))
+
+
+class TimedMassFakeEnv(MassFakeEnv):
+    """MassFakeEnv whose best z action also depends on the time: z*(m) + 0.5 in the first half
+    of the episode and z*(m) - 0.5 in the second, and whose observation carries the elapsed
+    fraction where the UR5's rich observations do (entry 12). The best constant over 1-4 kg is
+    (0, 0, 0); the best two-segment schedule is z = +0.5 then -0.5 (x, y at 0); a per-mass
+    oracle moves z by z*(m)."""
+
+    def _timed(self, s, t):
+        frac = t.astype(jnp.float32) / self.cfg.episode_steps
+        return s._replace(obs=s.obs.at[12].set(frac), final_obs=s.final_obs.at[12].set(frac))
+
+    def reset_env(self, key, params):
+        s = super().reset_env(key, params)
+        return self._timed(s, s.t)
+
+    def step_env(self, state, action, params):
+        s = super().step_env(state, action, params)
+        early = state.t < self.cfg.episode_steps // 2
+        target = (state.mass - 2.5) / 1.5 + jnp.where(early, 0.5, -0.5)
+        reward = -jnp.abs(action[2] - target) - 0.1 * (jnp.abs(action[0]) + jnp.abs(action[1]))
+        ret = state.ret + reward
+        m = s.metrics._replace(episode_return=ret)
+        return self._timed(s._replace(reward=reward, ret=ret, metrics=m), s.t)

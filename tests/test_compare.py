@@ -124,3 +124,45 @@ def test_a_schedule_reads_the_time_alone():
             obs = rng.normal(size=16).astype(np.float32) * 5
             obs[12] = frac
             np.testing.assert_array_equal(act(params, obs), params[row])
+
+
+def test_searched_baselines_choose_on_selection_and_judge_on_test_episodes():
+    """compare.searched_baselines on a fake env whose answers are known (TimedMassFakeEnv):
+    the searched constant is K = (600, 600, 600) N/m (action 0), the two-segment schedule
+    z = +0.5 then -0.5 (K_z 900, 300), each within the search's resolution; no choice scores
+    worse on the selection episodes than where it started; the test episodes are other
+    episodes than the selection's; a test key equal to the selection's is refused; the per-
+    mass oracle follows z*(m) up the mass. Catches a baseline judged on its own selection
+    episodes, a schedule that cannot time its stiffness, and a search that ends worse than
+    its start."""
+    from fakes import TimedMassFakeEnv
+
+    from vicjax import runner
+    from vicjax.trainer import make_trainer
+
+    cfg = vcfg.with_values(vcfg.load(SMOKE), {"env.num_envs": 256})
+    spec = cfg.spec()
+    progs = runner.Programs(make_trainer(spec, env=TimedMassFakeEnv(spec.env)))
+    hyper = cfg.hyper()
+    sel = compare.Episodes(progs, hyper, jax.random.PRNGKey(1), 512)  # (sample medians to
+    test = compare.Episodes(progs, hyper, jax.random.PRNGKey(2), 512)  # ~20 N/m)
+    with pytest.raises(ValueError, match="other episodes"):
+        compare.searched_baselines(sel, sel, [300.0, 900.0, 300.0], segments=2)
+    res = compare.searched_baselines(sel, test, [300.0, 900.0, 300.0], segments=2, bin_kg=1.0,
+                                     per_bin=64)  # fmt: skip
+    ch = res["chosen"]
+    tol = compare.SEARCH_MIN_STEP + 1e-6
+    np.testing.assert_allclose(ch["constant"]["stiffness_n_per_m"], [[600.0] * 3], atol=2 * tol)
+    want = [[600.0, 600.0, 900.0], [600.0, 600.0, 300.0]]
+    np.testing.assert_allclose(ch["schedule"]["stiffness_n_per_m"], want, atol=2 * tol)
+    for c in (ch["constant"], ch["schedule"], *ch["constant_oracle"]["bins"]):
+        assert c["selection_return"] >= c["start_return"]
+    assert ch["schedule"]["start_return"] == pytest.approx(ch["constant"]["selection_return"])
+    sel_mass = sel.outcomes([[600.0] * 3])["mass"]
+    assert not np.array_equal(sel_mass, res["test_mass"])
+    # the schedule's timing pays on the test episodes, and the oracle's mass knowledge too
+    t = {k: v["reward"].mean() for k, v in res["test"].items()}
+    # (1.25 per episode each in expectation; 0 for a schedule blind to time or mass)
+    assert t["schedule"] > t["constant"] + 0.8 and t["constant_oracle"] > t["constant"] + 0.8
+    kz = [b["stiffness_n_per_m"][0][2] for b in ch["constant_oracle"]["bins"]]
+    assert len(kz) == 3 and kz[0] < kz[1] < kz[2]

@@ -27,14 +27,16 @@ environment to be the same apart from the controller (checked: `ValueError` nami
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
+import time
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vicjax import distributed, runner
+from vicjax import distributed, runner, search
 from vicjax import dynamics as dyn
 from vicjax.env import UR5Env
 from vicjax.runner import Programs
@@ -283,6 +285,129 @@ def judge(own: dict, baselines: dict, mass: np.ndarray) -> dict:
             for name, base in baselines.items()
         },
     }
+
+
+# ---- the searched baselines (issue 32) -------------------------------------------------------
+# The compass search's first step and resolution, N/m: the study's grid stepped 1000 N/m.
+SEARCH_STEP = 1000.0
+SEARCH_MIN_STEP = 50.0
+
+
+def stiffness_to_action(k, k_low, k_high):
+    """The inverse of `dynamics.action_to_stiffness`: the action whose stiffness is k."""
+    return 2.0 * (np.asarray(k, np.float64) - k_low) / (k_high - k_low) - 1.0
+
+
+def _outcomes(evs, n: int) -> dict[str, np.ndarray]:
+    end = jax.tree.map(lambda *xs: np.concatenate(xs), *[ev.end for ev in evs])
+    return {
+        "reward": np.asarray(end.episode_return, np.float64)[:n],
+        "held": np.asarray(end.held, np.float64)[:n],
+        "success": np.asarray(end.success, np.float64)[:n],
+        "mass": np.asarray(end.mass, np.float64)[:n],
+    }
+
+
+@dataclasses.dataclass(frozen=True)
+class Episodes:
+    """A set of episodes a schedule is scored on: one run's programs, their Hyper (the mass
+    range decides the masses), a key never used for another choice, and a count."""
+
+    progs: Programs
+    hyper: Hyper
+    key: jax.Array
+    n: int
+
+    def with_masses(self, lo: float, hi: float) -> Episodes:
+        def like(old, new):  # the same type as before: the same compiled program
+            return float(new) if isinstance(old, float) else jnp.asarray(new, jnp.result_type(old))
+
+        e = self.hyper.env
+        env = e._replace(mass_low=like(e.mass_low, lo), mass_high=like(e.mass_high, hi))
+        return dataclasses.replace(self, hyper=self.hyper._replace(env=env))
+
+    def outcomes(self, schedule_k) -> dict[str, np.ndarray]:
+        """Per-episode outcomes of the (S, 3) stiffness schedule (N/m) under the `vic` law."""
+        law = self.hyper.env.law
+        lo, hi = float(law.k_low), float(law.k_high)
+        k = np.asarray(schedule_k, np.float64).reshape(-1, 3)
+        params = jnp.asarray(stiffness_to_action(k, lo, hi), jnp.float32)
+        vic = dyn.CONTROLLERS.index("vic")
+        h = self.hyper._replace(env=self.hyper.env._replace(controller=jnp.int32(vic)))
+        act = schedule_act(self.progs.spec.env.obs)
+        return _outcomes(runner.policy_rounds(self.progs, act, params, h, self.key, self.n), self.n)
+
+
+def search_schedule(
+    episodes: Episodes, start_k, segments: int = 1, step=SEARCH_STEP, min_step=SEARCH_MIN_STEP
+) -> dict:
+    """The (segments, 3) open-loop stiffness schedule (segments = 1: a constant, K_x, K_y,
+    K_z untied) with the highest mean return on `episodes`, found by `search.compass` from
+    `start_k` ((3,) or (segments, 3), N/m) over the law's K range (its non-negative part)."""
+    if episodes.progs.spec.env.law != "thesis_text":
+        raise ValueError("searched baselines are written for the thesis_text law's N/m range")
+    law = episodes.hyper.env.law
+    lo, hi = max(float(law.k_low), 0.0), float(law.k_high)
+    x0 = np.broadcast_to(np.asarray(start_k, np.float64), (segments, 3)).reshape(-1)
+
+    def evaluate(points):
+        return [episodes.outcomes(p)["reward"].mean() for p in points]
+
+    t0 = time.perf_counter()
+    res = search.compass(evaluate, np.clip(x0, lo, hi), step, min_step, lo, hi)
+    return {
+        "stiffness_n_per_m": res.x.reshape(segments, 3).tolist(),
+        "selection_return": res.value,
+        "start_return": res.start_value,
+        "evals": res.evals,
+        "batches": res.batches,
+        "episode_rounds": res.evals * math.ceil(episodes.n / episodes.progs.spec.num_envs),
+        "seconds": time.perf_counter() - t0,
+    }
+
+
+def searched_baselines(
+    selection: Episodes,
+    test: Episodes,
+    start_k,
+    segments: int = 3,
+    bin_kg: float = ORACLE_BIN_KG,
+    per_bin: int | None = None,
+) -> dict:
+    """The strongest baselines without feedback, chosen on `selection` and judged on `test`
+    (episodes no choice was made on): the best constant (searched, untied), the best open-loop
+    schedule of `segments` (from the best constant), and each one's per-mass oracle (searched
+    per `bin_kg` bin of the selection's mass range on `per_bin` episodes of that bin, from the
+    overall winner; on the test episodes each episode takes its bin's choice). Per-episode test
+    outcomes under "test", every choice and its cost under "chosen"."""
+    if np.array_equal(np.asarray(selection.key), np.asarray(test.key)):
+        raise ValueError("the baselines must be judged on other episodes than they were chosen on")
+    per_bin = per_bin or selection.n
+    chosen = {"constant": search_schedule(selection, start_k, 1)}
+    chosen["schedule"] = search_schedule(
+        selection, np.repeat(chosen["constant"]["stiffness_n_per_m"], segments, 0), segments
+    )
+    test_out = {name: test.outcomes(c["stiffness_n_per_m"]) for name, c in chosen.items()}
+    mass = test_out["constant"]["mass"]
+    lo, hi = float(selection.hyper.env.mass_low), float(selection.hyper.env.mass_high)
+    edges = np.arange(lo, hi + 1e-9, bin_kg)
+    edges = np.append(edges, hi) if edges[-1] < hi - 1e-9 else edges
+    fine = np.clip(np.searchsorted(edges, mass, side="right") - 1, 0, len(edges) - 2)
+    for name in ("constant", "schedule"):
+        bins, oracle = [], {k: np.zeros_like(v) for k, v in test_out[name].items()}
+        for b in range(len(edges) - 1):
+            part = dataclasses.replace(selection.with_masses(edges[b], edges[b + 1]), n=per_bin)
+            start = chosen[name]["stiffness_n_per_m"]
+            c = search_schedule(part, start, len(start))
+            bins.append({"mass_kg": [float(edges[b]), float(edges[b + 1])], **c})
+            sel = fine == b
+            if sel.any():
+                o = test.outcomes(c["stiffness_n_per_m"])
+                for k in oracle:
+                    oracle[k][sel] = o[k][sel]
+        chosen[f"{name}_oracle"] = {"bins": bins}
+        test_out[f"{name}_oracle"] = oracle
+    return {"chosen": chosen, "test": test_out, "test_mass": mass}
 
 
 # ---- the table over seeds ---------------------------------------------------------------------
