@@ -153,7 +153,8 @@ def aims(s: dict, runs: dict) -> dict:
         final[t] = d
     out["final_return"] = final
     at = {}
-    for k, rs in runs.items():
+    for k in rows:
+        rs = sorted(runs[k])
         at[k] = {f"{m}min": over_seeds([at_wall(r["curve"], 60 * m) for _, r in rs])
                  if all(at_wall(r["curve"], 60 * m) is not None for _, r in rs) else None
                  for m in AT_MIN}  # fmt: skip
@@ -193,6 +194,10 @@ def markdown(s: dict) -> str:
             f"{_ci(row['return'], '{:.1f}')} | {_ci(row['held'], '{:.3f}')} | "
             f"{_ci(row['gain_best_constant'])} | {_ci(row['gain_oracle'])} |"
         )
+    lines += ["", "Commands (per row, one per seed; versions in each run.json and peers.json):", ""]
+    for row in s["rows"].values():
+        cmds = "; ".join(f"`{c}`" for c in row["commands"])
+        lines.append(f"- {NAMES[row['trainer']]} ({row['setting']}): {cmds}")
     return "\n".join(lines)
 
 
@@ -254,13 +259,14 @@ def aims_markdown(a: dict) -> str:
         "",
         "Aim 2 (vicjax's final return at least every peer's, over seeds; Welch 95% CI):",
         "",
-        "| peer (its better setting) | vicjax minus peer | CI from | met |",
-        "|---|---|---|---|",
+        "| peer (its better setting) | vicjax minus peer | CI from | mean >= 0 | CI above 0 |",
+        "|---|---|---|---|---|",
     ]
     for t, d in a["final_return"].items():
         lo, hi = d["ci95"]
         lines.append(f"| {NAMES[t]} ({d['setting']}) | {d['mean']:+.1f} [{lo:+.1f}, {hi:+.1f}] "
-                     f"| {d['spread_of']}'s seeds | {'yes' if d['met'] else 'no'} |")  # fmt: skip
+                     f"| {d['spread_of']}'s seeds | {'yes' if d['met'] else 'no'} | "
+                     f"{'yes' if lo > 0 else 'no'} |")  # fmt: skip
     lines += ["", "Return at equal wall clock (curve episodes; the last snapshot by then, mean "
               "over seeds):", "",
               "| trainer | setting | " + " | ".join(f"{m} min" for m in AT_MIN) + " |",
