@@ -127,16 +127,6 @@ def _programs(num_envs: int, engine: str = "mujoco"):
     return runner.programs(cfg.spec()), cfg.hyper()
 
 
-def _outcomes(evs) -> dict[str, np.ndarray]:
-    end = jax.tree.map(lambda *xs: np.concatenate(xs), *[ev.end for ev in evs])
-    return {
-        "reward": np.asarray(end.episode_return, np.float64),
-        "held": np.asarray(end.held, np.float64),
-        "success": np.asarray(end.success, np.float64),
-        "mass": np.asarray(end.mass, np.float64),
-    }
-
-
 def _vicjax_rounds(progs, hyper, key, n, kind, action=None, controller=None):
     """A vicjax policy kind (constant, random) on the episodes of `key`."""
     actor = td3_init(jax.random.PRNGKey(0), progs.spec.td3).actor  # unread by these kinds
@@ -145,7 +135,7 @@ def _vicjax_rounds(progs, hyper, key, n, kind, action=None, controller=None):
 
         hyper = hyper._replace(env=hyper.env._replace(controller=dyn.CONTROLLERS.index(controller)))
     pol = runner.policy(progs, kind, action)
-    return _outcomes(runner.rounds(progs, actor, hyper, key, n, pol))
+    return compare.outcomes(runner.rounds(progs, actor, hyper, key, n, pol))
 
 
 def baselines(engine: str = "mujoco") -> dict:
@@ -221,14 +211,16 @@ def judge_run(trained, clock, out: Path = OUT, engine: str = "mujoco") -> dict:
     progs, hyper = _programs(n_curve, engine)
     curve = []
     for s in clock.snapshots:
-        o = _outcomes(runner.policy_rounds(progs, trained.act, s["params"], hyper, curve_key,
-                                           n_curve))  # fmt: skip
+        rounds = runner.policy_rounds(progs, trained.act, s["params"], hyper, curve_key, n_curve)
+        o = compare.outcomes(rounds)
         means = {k: float(o[k].mean()) for k in ("reward", "held", "success")}
         curve.append({"wall_s": s["wall_s"], "env_steps": s["env_steps"], **means})
     progs, hyper = _programs(JUDGE_EPISODES, engine)
     final = clock.snapshots[-1]
-    own = _outcomes(runner.policy_rounds(progs, trained.act, final["params"], hyper, judge_key,
-                                         JUDGE_EPISODES))  # fmt: skip
+    rounds = runner.policy_rounds(
+        progs, trained.act, final["params"], hyper, judge_key, JUDGE_EPISODES
+    )
+    own = compare.outcomes(rounds)
     mass = own.pop("mass")
     if not np.array_equal(mass, base["judge"]["best_constant"]["mass"]):
         raise RuntimeError("the policy was judged on other episodes than the baselines")

@@ -298,14 +298,12 @@ def stiffness_to_action(k, k_low, k_high):
     return 2.0 * (np.asarray(k, np.float64) - k_low) / (k_high - k_low) - 1.0
 
 
-def _outcomes(evs, n: int) -> dict[str, np.ndarray]:
+def outcomes(evs, n: int | None = None) -> dict[str, np.ndarray]:
+    """Per-episode outcomes (`_outcome` and the mass) of one run's evaluation rounds
+    (`runner.rounds`, `runner.policy_rounds`), concatenated, the first `n` kept."""
     end = jax.tree.map(lambda *xs: np.concatenate(xs), *[ev.end for ev in evs])
-    return {
-        "reward": np.asarray(end.episode_return, np.float64)[:n],
-        "held": np.asarray(end.held, np.float64)[:n],
-        "success": np.asarray(end.success, np.float64)[:n],
-        "mass": np.asarray(end.mass, np.float64)[:n],
-    }
+    out = {**_outcome(end), "mass": np.asarray(end.mass, np.float64)}
+    return {k: v[:n] for k, v in out.items()}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -335,7 +333,7 @@ class Episodes:
         vic = dyn.CONTROLLERS.index("vic")
         h = self.hyper._replace(env=self.hyper.env._replace(controller=jnp.int32(vic)))
         act = schedule_act(self.progs.spec.env.obs)
-        return _outcomes(runner.policy_rounds(self.progs, act, params, h, self.key, self.n), self.n)
+        return outcomes(runner.policy_rounds(self.progs, act, params, h, self.key, self.n), self.n)
 
 
 def search_schedule(
