@@ -12,6 +12,9 @@
 #                                                # then training throughput at 4096 envs
 #   bash benchmarks/gpu_session.sh law-switch    # issue 20: the arm model's law inputs against
 #                                                # MJX's, and env/raw mjx.step on the new path
+#   bash benchmarks/gpu_session.sh peers BUDGET TRAINER:SETTING:SEED ...
+#                                                # issue 35 part 3: the peers on MJX, judged in
+#                                                # MJX; resumable (results/peers_mjx travels)
 set -u
 out=${OUT:-results/gpu}
 mkdir -p "$out"
@@ -99,6 +102,23 @@ perf)
     # issue 15: where the admittance env's time goes, against raw mjx.step on the same motion
     timeout 200 python3 benchmarks/admittance_profile.py --envs 4096 \
         --law thesis_text thesis_code --out "$out/admittance_profile.json" 2>&1 | quiet
+    ;;
+peers)
+    # the judge's baselines once (in MJX, on the judge's 1024 episodes), then each run asked
+    # for that is not yet in results/peers_mjx (it travels with the tree between calls)
+    dest=results/peers_mjx
+    budget=${2:-240}
+    shift 2
+    [ -f "$dest/baselines.json" ] || timeout 300 python3 benchmarks/peers.py baselines \
+        --engine mjx --out "$dest" 2>&1 | quiet | tee -a "$out/peers_mjx.log"
+    for run in "$@"; do
+        IFS=: read -r trainer setting seed <<< "$run"
+        [ -f "$dest/runs/$trainer-$setting-s$seed/run.json" ] && continue
+        timeout $((budget + 300)) python3 benchmarks/peers.py train "$trainer" "$setting" \
+            "$seed" --budget "$budget" --engine mjx --out "$dest" 2>&1 | quiet \
+            | tee -a "$out/peers_mjx.log" | tail -4
+    done
+    tar -czf "$out/peers_mjx.tar.gz" "$dest"
     ;;
 cache)
     # the same programs twice in two processes, with one persistent compilation cache: the

@@ -25,10 +25,11 @@ os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES", "0")
 # LLVM at -O1 instead of XLA's -O2 for every program the suite compiles (and the subprocesses
 # it starts inherit): about half of a cold run is XLA:CPU compilation, and -O1 compiles the
 # MJX programs in about 60% of the time with their steps no slower at these batch sizes
-# (measured on the 2-core CPU, 2026-12-18: a cold suite 522 s -> 357 s). Floating-point
-# semantics do not depend on it (LLVM never reassociates without fast-math, which XLA leaves
-# off). -O0 compiles faster still but steps MJX several times slower. Setting the option
-# yourself in XLA_FLAGS keeps yours.
+# (measured on the 2-core CPU, 2026-12-18: a cold suite 522 s -> 357 s). The level changes
+# float32 results in their last bits (the smoke sweep's returns by up to 1e-5 relative between
+# -O0 and -O1, measured 2026-12-22), so a test compares only programs compiled at one level.
+# -O0 compiles faster still but steps MJX several times slower. Setting the option yourself
+# in XLA_FLAGS keeps yours.
 if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
     _flags = os.environ.get("XLA_FLAGS", "")
     os.environ["XLA_FLAGS"] = f"{_flags} --xla_backend_optimization_level=1".strip()

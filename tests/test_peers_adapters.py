@@ -34,8 +34,9 @@ def test_gymnax_step_ends_at_the_limit_resets_from_its_key_and_keeps_the_flags_a
     params = env.default_params
     assert params.max_steps_in_episode == 3
     keys = jax.random.split(jax.random.PRNGKey(0), 4)
-    obs, state = jax.vmap(env.reset, in_axes=(0, None))(keys, params)
-    own = jax.vmap(env.ur5.reset_env, in_axes=(0, None))(keys, params.env)
+    # jitted: vmapped op by op, the two resets compiled about a hundred small programs (20 s)
+    obs, state = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))(keys, params)
+    own = jax.jit(jax.vmap(env.ur5.reset_env, in_axes=(0, None)))(keys, params.env)
     np.testing.assert_allclose(np.asarray(obs), np.asarray(own.obs), rtol=0, atol=1e-6)
     step = jax.jit(jax.vmap(env.step, in_axes=(0, 0, 0, None)))
     act = jnp.zeros((4, 3))
