@@ -68,7 +68,8 @@ def summarise(out: Path) -> dict:
             "per_seed_gain_best_constant": [x["best_constant"]["reward"]["all"] for x in g],
             "commands": [r["command"] for r in rs],
             "versions": rs[0]["versions"],
-            "machine": rs[0]["machine"],
+            # per seed: wall-clock figures compare only within one CPU model
+            "machines": [r["machine"] for r in rs],
             "dates": sorted({r["date"] for r in rs}),
             "budget_s": rs[0]["budget_s"],
         }
@@ -169,6 +170,19 @@ def _ci(x: dict, fmt: str = "{:+.1f}") -> str:
     return f"{fmt.format(x['mean'])} [{fmt.format(lo)}, {fmt.format(hi)}]"
 
 
+def _cpu(machine: str) -> str:
+    """'2-core CPU (AMD EPYC)' -> 'AMD EPYC'."""
+    return machine.split("(", 1)[1].rstrip(")") if "(" in machine else machine
+
+
+def _seeds(row: dict) -> str:
+    """The row's seeds with the CPU each ran on: 's0, s1 Intel Xeon; s2 AMD EPYC'."""
+    by: dict[str, list[str]] = {}
+    for seed, m in zip(row["seeds"], row["machines"], strict=True):
+        by.setdefault(_cpu(m), []).append(f"s{seed}")
+    return "; ".join(f"{', '.join(v)} {k}" for k, v in by.items())
+
+
 def markdown(s: dict) -> str:
     b = s["baselines"]
     lines = [
@@ -177,8 +191,8 @@ def markdown(s: dict) -> str:
         f"random {b['judge_random_return']:.1f}); curve: 128 other episodes (best constant "
         f"{b['curve_best_constant_return']:.1f}).",
         "",
-        "| trainer | setting | seeds | env steps/s | reaches best constant (s) | env steps then "
-        "| final return | held | vs best constant | vs oracle |",
+        "| trainer | setting | seeds (CPU) | env steps/s | reaches best constant (s) | env steps "
+        "then | final return | held | vs best constant | vs oracle |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for row in s["rows"].values():
@@ -189,7 +203,7 @@ def markdown(s: dict) -> str:
             "-" if x is None else f"{x / 1e3:.0f}k" for x in row["reach_best_constant_env_steps"]
         )
         lines.append(
-            f"| {NAMES[row['trainer']]} | {row['setting']} | {len(row['seeds'])} | "
+            f"| {NAMES[row['trainer']]} | {row['setting']} | {_seeds(row)} | "
             f"{row['env_steps_per_s']:,.0f} | {reach} | {steps} | "
             f"{_ci(row['return'], '{:.1f}')} | {_ci(row['held'], '{:.3f}')} | "
             f"{_ci(row['gain_best_constant'])} | {_ci(row['gain_oracle'])} |"

@@ -297,11 +297,23 @@ def train(
     return record
 
 
+def cpu_model() -> str:
+    """The CPU's model name (Linux's /proc/cpuinfo; else the platform's word): runs pool their
+    wall-clock figures only within one model."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
 def machine() -> str:
     dev = jax.devices()[0]
     if dev.platform == "gpu":
-        return f"{dev.device_kind}, {os.cpu_count()} CPU cores"
-    return f"{os.cpu_count()}-core CPU ({platform.processor() or platform.machine()})"
+        return f"{dev.device_kind}, {os.cpu_count()} CPU cores ({cpu_model()})"
+    return f"{os.cpu_count()}-core CPU ({cpu_model()})"
 
 
 def runs(budget: float):

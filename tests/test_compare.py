@@ -144,25 +144,42 @@ def test_searched_baselines_choose_on_selection_and_judge_on_test_episodes():
     spec = cfg.spec()
     progs = runner.Programs(make_trainer(spec, env=TimedMassFakeEnv(spec.env)))
     hyper = cfg.hyper()
-    sel = compare.Episodes(progs, hyper, jax.random.PRNGKey(1), 512)  # (sample medians to
+    sel_eps = compare.Episodes(progs, hyper, jax.random.PRNGKey(1), 512)  # (sample medians to
     test = compare.Episodes(progs, hyper, jax.random.PRNGKey(2), 512)  # ~20 N/m)
     with pytest.raises(ValueError, match="other episodes"):
-        compare.searched_baselines(sel, sel, [300.0, 900.0, 300.0], segments=2)
-    res = compare.searched_baselines(sel, test, [300.0, 900.0, 300.0], segments=2, bin_kg=1.0,
+        compare.searched_baselines(sel_eps, sel_eps, [300.0, 900.0, 300.0], segments=2)
+    res = compare.searched_baselines(sel_eps, test, [300.0, 900.0, 300.0], segments=2, bin_kg=1.0,
                                      per_bin=64)  # fmt: skip
     ch = res["chosen"]
     tol = compare.SEARCH_MIN_STEP + 1e-6
     np.testing.assert_allclose(ch["constant"]["stiffness_n_per_m"], [[600.0] * 3], atol=2 * tol)
     want = [[600.0, 600.0, 900.0], [600.0, 600.0, 300.0]]
     np.testing.assert_allclose(ch["schedule"]["stiffness_n_per_m"], want, atol=2 * tol)
-    for c in (ch["constant"], ch["schedule"], *ch["constant_oracle"]["bins"]):
+    bins = [ch[f"constant_oracle/{b}"] for b in range(3)]
+    for c in (ch["constant"], ch["schedule"], *bins):
         assert c["selection_return"] >= c["start_return"]
     assert ch["schedule"]["start_return"] == pytest.approx(ch["constant"]["selection_return"])
-    sel_mass = sel.outcomes([[600.0] * 3])["mass"]
+    sel_mass = sel_eps.outcomes([[600.0] * 3])["mass"]
     assert not np.array_equal(sel_mass, res["test_mass"])
     # the schedule's timing pays on the test episodes, and the oracle's mass knowledge too
     t = {k: v["reward"].mean() for k, v in res["test"].items()}
     # (1.25 per episode each in expectation; 0 for a schedule blind to time or mass)
     assert t["schedule"] > t["constant"] + 0.8 and t["constant_oracle"] > t["constant"] + 0.8
-    kz = [b["stiffness_n_per_m"][0][2] for b in ch["constant_oracle"]["bins"]]
+    kz = [b["stiffness_n_per_m"][0][2] for b in bins]
     assert len(kz) == 3 and kz[0] < kz[1] < kz[2]
+    # the oracle in one pass (each episode its bin's choice) is each bin's choice judged
+    # alone on those episodes: catches schedules given to the wrong episodes or rounds
+    fine = np.searchsorted(res["mass_edges"], res["test_mass"], side="right") - 1
+    for b, c in enumerate(bins):
+        alone = test.outcomes(c["stiffness_n_per_m"])
+        sel = fine == b
+        assert sel.any()
+        np.testing.assert_array_equal(res["test"]["constant_oracle"]["reward"][sel],
+                                      alone["reward"][sel])  # fmt: skip
+    # resumed with its choices, nothing is searched again and the verdict is the same
+    again = compare.searched_baselines(
+        sel_eps, test, [300.0, 900.0, 300.0], segments=2, bin_kg=1.0, per_bin=64, chosen=ch,
+        on_choice=lambda c: pytest.fail("searched again"),
+    )  # fmt: skip
+    for k, v in res["test"].items():
+        np.testing.assert_array_equal(again["test"][k]["reward"], v["reward"])

@@ -225,12 +225,16 @@ def schedule_act(obs_mode: str):
     """An open-loop stiffness schedule as a policy `act(params, obs)` for `runner.policy_rounds`:
     params is (S, act_dim), one constant action per segment of S equal segments of the episode,
     chosen by the elapsed fraction alone (`UR5Env.obs_fraction`): it never reads the state. One
-    function per observation mode, so every schedule of a search shares one program."""
+    function per observation mode, so every schedule of a search shares one program. params
+    of shape (B, S, act_dim) give each of a round's B episodes its own schedule (a per-mass
+    oracle judged in one pass: each episode takes its mass bin's choice)."""
 
     def act(params, obs):
         frac = UR5Env.obs_fraction(obs, obs_mode)
-        segments = params.shape[0]
+        segments = params.shape[-2]
         seg = jnp.clip(jnp.floor(frac * segments).astype(jnp.int32), 0, segments - 1)
+        if params.ndim == 3:  # one schedule per episode of the round
+            return jnp.take_along_axis(params, seg[:, None, None], axis=1)[:, 0]
         return params[seg]
 
     return act
@@ -324,16 +328,38 @@ class Episodes:
         env = e._replace(mass_low=like(e.mass_low, lo), mass_high=like(e.mass_high, hi))
         return dataclasses.replace(self, hyper=self.hyper._replace(env=env))
 
+    def _vic(self):
+        vic = dyn.CONTROLLERS.index("vic")
+        return self.hyper._replace(env=self.hyper.env._replace(controller=jnp.int32(vic)))
+
+    def _actions(self, k):
+        law = self.hyper.env.law
+        return stiffness_to_action(k, float(law.k_low), float(law.k_high))
+
     def outcomes(self, schedule_k) -> dict[str, np.ndarray]:
         """Per-episode outcomes of the (S, 3) stiffness schedule (N/m) under the `vic` law."""
-        law = self.hyper.env.law
-        lo, hi = float(law.k_low), float(law.k_high)
         k = np.asarray(schedule_k, np.float64).reshape(-1, 3)
-        params = jnp.asarray(stiffness_to_action(k, lo, hi), jnp.float32)
-        vic = dyn.CONTROLLERS.index("vic")
-        h = self.hyper._replace(env=self.hyper.env._replace(controller=jnp.int32(vic)))
+        params = jnp.asarray(self._actions(k), jnp.float32)
         act = schedule_act(self.progs.spec.env.obs)
-        return outcomes(runner.policy_rounds(self.progs, act, params, h, self.key, self.n), self.n)
+        rounds = runner.policy_rounds(self.progs, act, params, self._vic(), self.key, self.n)
+        return outcomes(rounds, self.n)
+
+    def outcomes_each(self, schedules_k) -> dict[str, np.ndarray]:
+        """Per-episode outcomes with episode i under its own (S, 3) schedule `schedules_k[i]`
+        ((n, S, 3), N/m), in the rounds one schedule would take."""
+        k = np.asarray(schedules_k, np.float64)
+        if k.ndim != 3 or k.shape[0] != self.n or k.shape[2] != 3:
+            raise ValueError(f"outcomes_each wants ({self.n}, S, 3) schedules, got {k.shape}")
+        b = self.progs.spec.num_envs
+        count = math.ceil(self.n / b)
+        a = np.concatenate([k, np.repeat(k[-1:], count * b - self.n, 0)])  # pad the last round
+        params = [jnp.asarray(self._actions(a[r * b : (r + 1) * b]), jnp.float32)
+                  for r in range(count)]  # fmt: skip
+        act = schedule_act(self.progs.spec.env.obs)
+        rounds = runner.policy_rounds(
+            self.progs, act, params, self._vic(), self.key, self.n, per_round=True
+        )
+        return outcomes(rounds, self.n)
 
 
 def search_schedule(
@@ -364,48 +390,67 @@ def search_schedule(
     }
 
 
+def _bin_search(part: Episodes, span: list, start) -> dict:
+    return {"mass_kg": span, **search_schedule(part, start, len(start))}
+
+
 def searched_baselines(
     selection: Episodes,
     test: Episodes,
     start_k,
     segments: int = 3,
     bin_kg: float = ORACLE_BIN_KG,
-    per_bin: int | None = None,
+    per_bin: Episodes | int | None = None,
+    chosen: dict | None = None,
+    on_choice=None,
 ) -> dict:
     """The strongest baselines without feedback, chosen on `selection` and judged on `test`
     (episodes no choice was made on): the best constant (searched, untied), the best open-loop
     schedule of `segments` (from the best constant), and each one's per-mass oracle (searched
-    per `bin_kg` bin of the selection's mass range on `per_bin` episodes of that bin, from the
-    overall winner; on the test episodes each episode takes its bin's choice). Per-episode test
-    outcomes under "test", every choice and its cost under "chosen"."""
+    per `bin_kg` bin of the selection's mass range, from the overall winner, on `per_bin`:
+    episodes of their own (an Episodes whose masses are set per bin), or a count of the
+    selection's; on the test episodes each episode takes its bin's choice, in one pass).
+    Per-episode test outcomes under "test", every choice and its cost under "chosen".
+
+    Resumable: `chosen` holds choices made before (a previous call's "chosen"), which are not
+    searched again; `on_choice(chosen)` is called after every new one (to save it)."""
     if np.array_equal(np.asarray(selection.key), np.asarray(test.key)):
         raise ValueError("the baselines must be judged on other episodes than they were chosen on")
-    per_bin = per_bin or selection.n
-    chosen = {"constant": search_schedule(selection, start_k, 1)}
-    chosen["schedule"] = search_schedule(
-        selection, np.repeat(chosen["constant"]["stiffness_n_per_m"], segments, 0), segments
-    )
-    test_out = {name: test.outcomes(c["stiffness_n_per_m"]) for name, c in chosen.items()}
+    if per_bin is None or isinstance(per_bin, int):
+        per_bin = dataclasses.replace(selection, n=per_bin or selection.n)
+    if np.array_equal(np.asarray(per_bin.key), np.asarray(test.key)):
+        raise ValueError("the oracles must be chosen on other episodes than the test's")
+    chosen = dict(chosen or {})
+
+    def choose(name, fn):
+        if name not in chosen:
+            chosen[name] = fn()
+            if on_choice is not None:
+                on_choice(chosen)
+        return chosen[name]
+
+    choose("constant", lambda: search_schedule(selection, start_k, 1))
+    best = chosen["constant"]["stiffness_n_per_m"]
+    choose("schedule", lambda: search_schedule(selection, np.repeat(best, segments, 0), segments))
+    test_out = {name: test.outcomes(chosen[name]["stiffness_n_per_m"])
+                for name in ("constant", "schedule")}  # fmt: skip
     mass = test_out["constant"]["mass"]
     lo, hi = float(selection.hyper.env.mass_low), float(selection.hyper.env.mass_high)
     edges = np.arange(lo, hi + 1e-9, bin_kg)
     edges = np.append(edges, hi) if edges[-1] < hi - 1e-9 else edges
     fine = np.clip(np.searchsorted(edges, mass, side="right") - 1, 0, len(edges) - 2)
     for name in ("constant", "schedule"):
-        bins, oracle = [], {k: np.zeros_like(v) for k, v in test_out[name].items()}
+        start = chosen[name]["stiffness_n_per_m"]
         for b in range(len(edges) - 1):
-            part = dataclasses.replace(selection.with_masses(edges[b], edges[b + 1]), n=per_bin)
-            start = chosen[name]["stiffness_n_per_m"]
-            c = search_schedule(part, start, len(start))
-            bins.append({"mass_kg": [float(edges[b]), float(edges[b + 1])], **c})
-            sel = fine == b
-            if sel.any():
-                o = test.outcomes(c["stiffness_n_per_m"])
-                for k in oracle:
-                    oracle[k][sel] = o[k][sel]
-        chosen[f"{name}_oracle"] = {"bins": bins}
-        test_out[f"{name}_oracle"] = oracle
-    return {"chosen": chosen, "test": test_out, "test_mass": mass}
+            part = per_bin.with_masses(edges[b], edges[b + 1])
+            span = [float(edges[b]), float(edges[b + 1])]
+            choose(f"{name}_oracle/{b}", functools.partial(_bin_search, part, span, start))
+        bins = [chosen[f"{name}_oracle/{b}"] for b in range(len(edges) - 1)]
+        each = np.stack([bins[f]["stiffness_n_per_m"] for f in fine])
+        test_out[f"{name}_oracle"] = test.outcomes_each(each)
+        if not np.array_equal(test_out[f"{name}_oracle"]["mass"], mass):
+            raise RuntimeError("the oracle was judged on other episodes than the constant")
+    return {"chosen": chosen, "test": test_out, "test_mass": mass, "mass_edges": edges.tolist()}
 
 
 # ---- the table over seeds ---------------------------------------------------------------------

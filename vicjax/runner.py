@@ -344,15 +344,18 @@ def policy(progs: Programs, kind: int, action=None, members: int | None = None) 
     return p
 
 
-def policy_rounds(progs: Programs, act, params, hyper: Hyper, key, n: int):
+def policy_rounds(progs: Programs, act, params, hyper: Hyper, key, n: int, per_round=False):
     """`rounds` for another policy, `act(params, obs) -> action` (one run's programs): the same
-    episodes as `rounds` gives vicjax's own policies for the same key."""
+    episodes as `rounds` gives vicjax's own policies for the same key. per_round=True: `params`
+    is a sequence, round r's parameters its r-th (a policy that differs per episode)."""
     fn = progs.policy_program(act)
     keys = jax.random.split(key, math.ceil(n / progs.spec.num_envs))
+    if per_round and len(params) != len(keys):
+        raise ValueError(f"{len(params)} rounds of parameters for {len(keys)} rounds")
     out = []
-    for k in keys:
+    for r, k in enumerate(keys):
         distributed.sync("evaluate")
-        out.append(distributed.host(fn(params, k, hyper)))
+        out.append(distributed.host(fn(params[r] if per_round else params, k, hyper)))
     return out
 
 
