@@ -183,3 +183,36 @@ def test_searched_baselines_choose_on_selection_and_judge_on_test_episodes():
     )  # fmt: skip
     for k, v in res["test"].items():
         np.testing.assert_array_equal(again["test"][k]["reward"], v["reward"])
+
+
+def test_verdict_ladder_and_seed_summary_keep_their_order_and_pairing():
+    """vicjax.verdict's arithmetic on outcomes whose answers are known: the ladder's steps are
+    (later - earlier) on the same episodes, and the summary's gain over a baseline is the
+    member's paired per-episode difference, counted above zero only with its CI. Catches a
+    step taken the wrong way round (timing's sign flipped), a gain over the wrong baseline,
+    and a seed counted above a baseline it only ties."""
+    from vicjax import verdict
+
+    rng = np.random.default_rng(0)
+    n = 200
+    mass = rng.uniform(1.0, 4.0, n)
+    base = rng.normal(200.0, 20.0, n)
+
+    def o(r):
+        return {"reward": r, "held": (r > 200.0).astype(float), "success": np.ones(n)}
+
+    tests = {"constant": o(base), "schedule": o(base + 2.0), "schedule_oracle": o(base + 5.0),
+             "constant_oracle": o(base + 1.0)}  # fmt: skip
+    lad = verdict.ladder(tests)
+    assert lad["timing"]["reward"]["mean"] == pytest.approx(2.0)
+    assert lad["mass"]["reward"]["mean"] == pytest.approx(3.0)
+    assert lad["mass_alone"]["reward"]["mean"] == pytest.approx(1.0)
+    members = [{"seed": s, "dir": f"m{s}", "outcomes": o(base + 4.0 + rng.normal(0, 1, n))}
+               for s in range(3)]  # fmt: skip
+    members.append({"seed": 3, "dir": "m3", "outcomes": o(base + 5.0)})  # ties the oracle
+    s = verdict.summary(members, tests, mass)
+    g = s["over_seeds"]
+    assert g["constant"]["reward"]["mean"] == pytest.approx(4.25, abs=0.3)
+    assert g["schedule_oracle"]["reward"]["mean"] == pytest.approx(-0.75, abs=0.3)
+    assert g["constant"]["seeds_above"] == 4 and g["schedule_oracle"]["seeds_above"] == 0
+    assert [m["seed"] for m in s["members"]] == [0, 1, 2, 3]

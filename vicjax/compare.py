@@ -88,7 +88,7 @@ def _outcome(end) -> dict[str, np.ndarray]:
     }
 
 
-def _gain(a: np.ndarray, b: np.ndarray, mask=None) -> dict:
+def paired_gain(a: np.ndarray, b: np.ndarray, mask=None) -> dict:
     """Mean of a - b over the paired episodes (where mask), with its 95% CI."""
     d = a - b if mask is None else (a - b)[mask]
     n = d.size
@@ -277,9 +277,9 @@ def judge(own: dict, baselines: dict, mass: np.ndarray) -> dict:
         "gain": {
             name: {
                 metric: {
-                    "all": _gain(own[metric], base[metric]),
+                    "all": paired_gain(own[metric], base[metric]),
                     **{
-                        bn: _gain(own[metric], base[metric], coarse[:, b] > 0)
+                        bn: paired_gain(own[metric], base[metric], coarse[:, b] > 0)
                         for b, bn in enumerate(BIN_NAMES)
                         if (coarse[:, b] > 0).any()
                     },
@@ -394,6 +394,72 @@ def _bin_search(part: Episodes, span: list, start) -> dict:
     return {"mass_kg": span, **search_schedule(part, start, len(start))}
 
 
+def oracle_edges(selection: Episodes, bin_kg: float) -> np.ndarray:
+    """The per-mass oracles' bin edges over the selection's mass range (the last bin may be
+    narrower)."""
+    lo, hi = float(selection.hyper.env.mass_low), float(selection.hyper.env.mass_high)
+    edges = np.arange(lo, hi + 1e-9, bin_kg)
+    return np.append(edges, hi) if edges[-1] < hi - 1e-9 else edges
+
+
+def search_choices(
+    selection: Episodes,
+    start_k,
+    segments: int = 3,
+    bin_kg: float = ORACLE_BIN_KG,
+    per_bin: Episodes | int | None = None,
+    chosen: dict | None = None,
+    on_choice=None,
+) -> dict:
+    """The choices of `searched_baselines`, made on `selection` (and `per_bin` for the
+    oracles): "constant", "schedule", and "constant_oracle/B", "schedule_oracle/B" per mass
+    bin B. Resumable: `chosen` holds choices made before, which are not searched again;
+    `on_choice(chosen)` is called after every new one (to save it)."""
+    if per_bin is None or isinstance(per_bin, int):
+        per_bin = dataclasses.replace(selection, n=per_bin or selection.n)
+    chosen = dict(chosen or {})
+
+    def choose(name, fn):
+        if name not in chosen:
+            chosen[name] = fn()
+            if on_choice is not None:
+                on_choice(chosen)
+        return chosen[name]
+
+    choose("constant", lambda: search_schedule(selection, start_k, 1))
+    best = chosen["constant"]["stiffness_n_per_m"]
+    choose("schedule", lambda: search_schedule(selection, np.repeat(best, segments, 0), segments))
+    edges = oracle_edges(selection, bin_kg)
+    for name in ("constant", "schedule"):
+        start = chosen[name]["stiffness_n_per_m"]
+        for b in range(len(edges) - 1):
+            part = per_bin.with_masses(edges[b], edges[b + 1])
+            span = [float(edges[b]), float(edges[b + 1])]
+            choose(f"{name}_oracle/{b}", functools.partial(_bin_search, part, span, start))
+    return chosen
+
+
+def _bin_search(part: Episodes, span: list, start) -> dict:
+    return {"mass_kg": span, **search_schedule(part, start, len(start))}
+
+
+def judge_choices(chosen: dict, test: Episodes, edges) -> dict:
+    """Per-episode outcomes of every choice on `test`: the constant and the schedule, and
+    each oracle with every test episode under its mass bin's choice (in one pass)."""
+    out = {name: test.outcomes(chosen[name]["stiffness_n_per_m"])
+           for name in ("constant", "schedule")}  # fmt: skip
+    mass = out["constant"]["mass"]
+    edges = np.asarray(edges, np.float64)
+    fine = np.clip(np.searchsorted(edges, mass, side="right") - 1, 0, len(edges) - 2)
+    for name in ("constant", "schedule"):
+        bins = [chosen[f"{name}_oracle/{b}"] for b in range(len(edges) - 1)]
+        each = np.stack([bins[f]["stiffness_n_per_m"] for f in fine])
+        out[f"{name}_oracle"] = test.outcomes_each(each)
+        if not np.array_equal(out[f"{name}_oracle"]["mass"], mass):
+            raise RuntimeError("the oracle was judged on other episodes than the constant")
+    return {"test": out, "test_mass": mass, "mass_edges": edges.tolist()}
+
+
 def searched_baselines(
     selection: Episodes,
     test: Episodes,
@@ -410,47 +476,17 @@ def searched_baselines(
     per `bin_kg` bin of the selection's mass range, from the overall winner, on `per_bin`:
     episodes of their own (an Episodes whose masses are set per bin), or a count of the
     selection's; on the test episodes each episode takes its bin's choice, in one pass).
-    Per-episode test outcomes under "test", every choice and its cost under "chosen".
-
-    Resumable: `chosen` holds choices made before (a previous call's "chosen"), which are not
-    searched again; `on_choice(chosen)` is called after every new one (to save it)."""
-    if np.array_equal(np.asarray(selection.key), np.asarray(test.key)):
-        raise ValueError("the baselines must be judged on other episodes than they were chosen on")
+    Per-episode test outcomes under "test", every choice and its cost under "chosen";
+    resumable (`search_choices`)."""
     if per_bin is None or isinstance(per_bin, int):
         per_bin = dataclasses.replace(selection, n=per_bin or selection.n)
-    if np.array_equal(np.asarray(per_bin.key), np.asarray(test.key)):
-        raise ValueError("the oracles must be chosen on other episodes than the test's")
-    chosen = dict(chosen or {})
-
-    def choose(name, fn):
-        if name not in chosen:
-            chosen[name] = fn()
-            if on_choice is not None:
-                on_choice(chosen)
-        return chosen[name]
-
-    choose("constant", lambda: search_schedule(selection, start_k, 1))
-    best = chosen["constant"]["stiffness_n_per_m"]
-    choose("schedule", lambda: search_schedule(selection, np.repeat(best, segments, 0), segments))
-    test_out = {name: test.outcomes(chosen[name]["stiffness_n_per_m"])
-                for name in ("constant", "schedule")}  # fmt: skip
-    mass = test_out["constant"]["mass"]
-    lo, hi = float(selection.hyper.env.mass_low), float(selection.hyper.env.mass_high)
-    edges = np.arange(lo, hi + 1e-9, bin_kg)
-    edges = np.append(edges, hi) if edges[-1] < hi - 1e-9 else edges
-    fine = np.clip(np.searchsorted(edges, mass, side="right") - 1, 0, len(edges) - 2)
-    for name in ("constant", "schedule"):
-        start = chosen[name]["stiffness_n_per_m"]
-        for b in range(len(edges) - 1):
-            part = per_bin.with_masses(edges[b], edges[b + 1])
-            span = [float(edges[b]), float(edges[b + 1])]
-            choose(f"{name}_oracle/{b}", functools.partial(_bin_search, part, span, start))
-        bins = [chosen[f"{name}_oracle/{b}"] for b in range(len(edges) - 1)]
-        each = np.stack([bins[f]["stiffness_n_per_m"] for f in fine])
-        test_out[f"{name}_oracle"] = test.outcomes_each(each)
-        if not np.array_equal(test_out[f"{name}_oracle"]["mass"], mass):
-            raise RuntimeError("the oracle was judged on other episodes than the constant")
-    return {"chosen": chosen, "test": test_out, "test_mass": mass, "mass_edges": edges.tolist()}
+    for name, eps in (("baselines", selection), ("oracles", per_bin)):
+        if np.array_equal(np.asarray(eps.key), np.asarray(test.key)):
+            raise ValueError(
+                f"the {name} must be judged on other episodes than they were chosen on"
+            )
+    chosen = search_choices(selection, start_k, segments, bin_kg, per_bin, chosen, on_choice)
+    return {"chosen": chosen, **judge_choices(chosen, test, oracle_edges(selection, bin_kg))}
 
 
 # ---- the table over seeds ---------------------------------------------------------------------

@@ -1,0 +1,246 @@
+"""`python -m vicjax.verdict STUDY [--members DIR ...] --out DIR`: a study's learned policies
+against the strongest baselines without feedback, on episodes no choice was made on (issue 32).
+
+STUDY is a sweep's folder (its `config.toml`, `members/member_*/` and `comparison_000.json`,
+whose grid's best constant starts the search). The searches (`compare.searched_baselines`):
+the best constant K (K_x, K_y, K_z untied) and the best open-loop schedule of `--segments`
+per axis, chosen on `--selection-episodes` episodes, and each one's per-mass oracle, chosen
+per `--bin-kg` bin on `--per-bin-episodes` episodes of that bin. Then every member (STUDY's
+and those of each `--members` sweep folder: other seeds of the same config) and every
+baseline is judged on `--test-episodes` test episodes: return, held and success, and the
+paired per-episode gain of each member over each baseline with its 95% CI, and over seeds.
+
+The ladder of the verdict, each step a paired difference on the test episodes: best
+constant -> best schedule (what timing adds) -> per-mass schedule (what knowing the mass
+adds) -> learned policy (what feedback adds beyond both).
+
+Selection, per-bin and test episodes come from keys drawn for this module and used nowhere
+else (SELECTION_SEED, PER_BIN_SEED, TEST_SEED), never from a run's seed. The searches are
+resumable: every choice is saved to OUT/search.json as it is made, and a second call goes on
+from it (`--resume`). Costs (seconds, evaluations, episode rounds) are in the JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from datetime import date
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from vicjax import compare, runner
+from vicjax import config as vcfg
+from vicjax.env import ENGINES
+
+SELECTION_SEED = 32_001  # drawn for issue 32: the searches' episodes
+PER_BIN_SEED = 32_002  # the per-mass oracles' episodes
+TEST_SEED = 32_003  # the verdict's episodes
+
+
+def episodes(cfg: vcfg.Config, seed: int, n: int) -> compare.Episodes:
+    """`n` episodes of `cfg`'s task from PRNGKey(seed), on programs of min(n, num_envs) worlds
+    (a round of the study's 1024 worlds would be paid for 64 episodes otherwise)."""
+    cfg = vcfg.with_values(cfg, {"env.num_envs": min(n, cfg.env.num_envs)})
+    progs = runner.programs(cfg.spec())
+    return compare.Episodes(progs, cfg.hyper(), jax.random.PRNGKey(seed), n)
+
+
+def member_dirs(study: Path, extra: list[Path]) -> list[Path]:
+    dirs = []
+    for folder in (study, *extra):
+        found = sorted(p for p in (folder / "members").glob("member_*") if p.is_dir())
+        if not found:
+            raise SystemExit(f"{folder}: no members/member_*/ folders")
+        dirs += found
+    return dirs
+
+
+def judge_members(dirs: list[Path], test: compare.Episodes, mass: np.ndarray) -> list[dict]:
+    """Each member's greedy policy on the test episodes: its per-episode outcomes and seed."""
+    out = []
+    for d in dirs:
+        r = runner.restore(d)
+        spec = vcfg.with_values(r.config, {"env.num_envs": test.progs.spec.num_envs}).spec()
+        if spec != test.progs.spec:
+            raise SystemExit(f"{d}: its task is not the study's (another spec)")
+        hyper = r.config.hyper()
+        own = compare.outcomes(runner.rounds(test.progs, r.actor, hyper, test.key, test.n), test.n)
+        if not np.array_equal(own["mass"], mass):
+            raise RuntimeError(f"{d} was judged on other episodes than the baselines")
+        out.append({"dir": d, "seed": r.config.train.seed, "outcomes": own})
+    return out
+
+
+def ladder(test: dict) -> dict:
+    """The paired steps between the baselines (pooled over the test episodes, 95% CI)."""
+    steps = (("timing", "schedule", "constant"), ("mass", "schedule_oracle", "schedule"),
+             ("mass_alone", "constant_oracle", "constant"))  # fmt: skip
+    return {
+        name: {m: compare.paired_gain(test[a][m], test[b][m]) for m in ("reward", "held")}
+        | {"of": f"{a} - {b}"}
+        for name, a, b in steps
+    }
+
+
+def summary(members: list[dict], baselines: dict, mass: np.ndarray) -> dict:
+    """Per member compare.judge against every baseline; over seeds, the mean paired gain in
+    return and held with its 95% CI (Student t over the seeds' means)."""
+    per = []
+    for m in members:
+        own = {k: m["outcomes"][k] for k in ("reward", "held", "success")}
+        per.append({"seed": m["seed"], "dir": str(m["dir"]),
+                    **compare.judge(own, baselines, mass)})  # fmt: skip
+    over = {}
+    for name in baselines:
+        over[name] = {
+            metric: compare.over_seeds([p["gain"][name][metric]["all"]["mean"] for p in per])
+            for metric in ("reward", "held")
+        }
+        over[name]["seeds_above"] = sum(
+            p["gain"][name]["reward"]["all"]["ci95"][0] > 0 for p in per
+        )
+    learned = {k: compare.over_seeds([p["learned"][k] for p in per]) for k in ("reward", "held")}
+    return {"members": per, "over_seeds": over, "learned": learned}
+
+
+def markdown(res: dict) -> str:
+    b, s = res["baselines"], res["summary"]
+    lines = [
+        f"Test episodes: {res['test_episodes']} (key {TEST_SEED}); choices on "
+        f"{res['selection_episodes']} selection episodes (key {SELECTION_SEED}) and "
+        f"{res['per_bin_episodes']} per {res['bin_kg']} kg bin (key {PER_BIN_SEED}); "
+        f"{len(s['members'])} members (seeds {', '.join(str(m['seed']) for m in s['members'])}).",
+        "",
+        "| baseline | its stiffness (N/m) | return | held | learned minus it, over seeds "
+        "| held gain | seeds above (CI) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for name, o in b.items():
+        g = s["over_seeds"][name]
+        lo, hi = g["reward"]["ci95"]
+        hlo, hhi = g["held"]["ci95"]
+        lines.append(
+            f"| {name} | {res['stiffness'].get(name, '-')} | {o['reward']:.1f} | {o['held']:.3f} | "
+            f"{g['reward']['mean']:+.1f} [{lo:+.1f}, {hi:+.1f}] | "
+            f"{g['held']['mean']:+.3f} [{hlo:+.3f}, {hhi:+.3f}] | "
+            f"{g['seeds_above']} of {len(s['members'])} |"
+        )
+    ln = s["learned"]
+    lines += [
+        "",
+        f"Learned: return {ln['reward']['mean']:.1f} [{ln['reward']['ci95'][0]:.1f}, "
+        f"{ln['reward']['ci95'][1]:.1f}], held {ln['held']['mean']:.3f} over seeds.",
+        "",
+        "The ladder (paired over the test episodes, pooled; 95% CI):",
+        "",
+        "| step | difference | return | held |",
+        "|---|---|---|---|",
+    ]
+    for name, st in res["ladder"].items():
+        r, h = st["reward"], st["held"]
+        lines.append(
+            f"| {name} | {st['of']} | {r['mean']:+.1f} [{r['ci95'][0]:+.1f}, {r['ci95'][1]:+.1f}] "
+            f"| {h['mean']:+.3f} [{h['ci95'][0]:+.3f}, {h['ci95'][1]:+.3f}] |"
+        )
+    return "\n".join(lines)
+
+
+def _k(x) -> str:
+    rows = np.asarray(x, np.float64).reshape(-1, 3)
+    return " / ".join("(" + ", ".join(f"{v:.0f}" for v in r) + ")" for r in rows)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(
+        prog="python -m vicjax.verdict", description=__doc__.split("\n")[0]
+    )
+    ap.add_argument("study", type=Path)
+    ap.add_argument("--members", type=Path, action="append", default=[],
+                    help="another sweep folder of the same config (other seeds)")  # fmt: skip
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--selection-episodes", type=int, default=256)
+    ap.add_argument("--per-bin-episodes", type=int, default=64)
+    ap.add_argument("--test-episodes", type=int, default=1024)
+    ap.add_argument("--segments", type=int, default=3)
+    ap.add_argument("--bin-kg", type=float, default=compare.ORACLE_BIN_KG)
+    ap.add_argument("--engine", choices=ENGINES, default=None,
+                    help="the engine to search and judge in (default: the study's)")  # fmt: skip
+    ap.add_argument("--search-only", action="store_true", help="stop after the choices")
+    args = ap.parse_args(argv)
+    for name in ("selection_episodes", "per_bin_episodes", "test_episodes", "segments"):
+        if getattr(args, name) < 1:
+            print(f"--{name.replace('_', '-')} must be >= 1", file=sys.stderr)
+            return 2
+    try:
+        cfg = vcfg.load(args.study / "config.toml")
+        if args.engine:
+            cfg = vcfg.with_values(cfg, {"env.engine": args.engine})
+        study = json.loads((args.study / "comparison_000.json").read_text())
+    except (OSError, vcfg.ConfigError) as e:
+        print(f"{args.study}: {e}", file=sys.stderr)
+        return 2
+    dirs = member_dirs(args.study, args.members)
+    args.out.mkdir(parents=True, exist_ok=True)
+    search_path = args.out / "search.json"
+    chosen = json.loads(search_path.read_text()) if search_path.exists() else {}
+
+    def save(c):
+        search_path.write_text(json.dumps(c, indent=1) + "\n")
+        print(f"  chose {sorted(c)[-1]}: {len(c)} choices saved", flush=True)
+
+    sel = episodes(cfg, SELECTION_SEED, args.selection_episodes)
+    per_bin = episodes(cfg, PER_BIN_SEED, args.per_bin_episodes)
+    test = episodes(cfg, TEST_SEED, args.test_episodes)
+    start_k = study["best_constant"]["stiffness_n_per_m"]
+    t0 = time.perf_counter()
+    if args.search_only:
+        compare.search_choices(sel, start_k, args.segments, args.bin_kg, per_bin, chosen, save)
+        return 0
+    res = compare.searched_baselines(sel, test, start_k, args.segments, args.bin_kg, per_bin,
+                                     chosen, save)  # fmt: skip
+    mass = res["test_mass"]
+    tests = dict(res["test"])
+    tests["grid_constant"] = test.outcomes(start_k)
+    members = judge_members(dirs, test, mass)
+    baselines = {k: {m: v[m] for m in ("reward", "held", "success")} for k, v in tests.items()}
+    c = res["chosen"]
+    stiffness = {"constant": _k(c["constant"]["stiffness_n_per_m"]),
+                 "schedule": _k(c["schedule"]["stiffness_n_per_m"]),
+                 "grid_constant": _k(start_k)}  # fmt: skip
+    out = {
+        "command": "python -m vicjax.verdict "
+        + " ".join(argv if argv is not None else sys.argv[1:]),
+        "date": date.today().isoformat(),
+        "engine": cfg.env.engine,
+        "test_episodes": args.test_episodes,
+        "selection_episodes": args.selection_episodes,
+        "per_bin_episodes": args.per_bin_episodes,
+        "bin_kg": args.bin_kg,
+        "segments": args.segments,
+        "chosen": c,
+        "stiffness": stiffness,
+        "baselines": {
+            k: {m: float(np.mean(v[m])) for m in ("reward", "held", "success")}
+            for k, v in baselines.items()
+        },  # fmt: skip
+        "ladder": ladder(tests),
+        "summary": summary(members, baselines, mass),
+        "judge_s": time.perf_counter() - t0,
+    }
+    np.savez(args.out / "test_outcomes.npz", mass=mass,
+             **{f"{k}.{m}": v[m] for k, v in tests.items() for m in ("reward", "held")},
+             **{f"seed{x['seed']}.{m}": x["outcomes"][m] for x in members
+                for m in ("reward", "held")})  # fmt: skip
+    (args.out / "verdict.json").write_text(json.dumps(out, indent=1) + "\n")
+    md = markdown(out)
+    (args.out / "verdict.md").write_text(md + "\n")
+    print(md)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
