@@ -35,7 +35,6 @@ import json
 import sys
 from pathlib import Path
 
-import jax
 import numpy as np
 
 from vicjax import checkpoint as ckpt
@@ -123,7 +122,8 @@ def main(argv=None) -> int:
         kind = runner.Policy.CONSTANT
         action = np.broadcast_to(np.asarray(args.constant, np.float32), (spec.td3.act_dim,))
     pol = runner.policy(progs, kind, action)
-    sums, ends = runner.episodes(progs, run.actor, hyper, k_eval, episodes, pol)
+    evs = runner.rounds(progs, run.actor, hyper, k_eval, episodes, pol)
+    sums, ends = runner.summed(progs, evs)
     result = runner.eval_report(sums, cfg.env)
     result["trained_engine"] = trained.env.engine
     result["policy"] = "learned" if action is None else {"constant_action": action.tolist()}
@@ -141,8 +141,9 @@ def main(argv=None) -> int:
         result["baselines"] = runner.baselines(
             progs, run.actor, hyper, k_eval, episodes, cfg.train.baseline_grid
         )
-    # the same program again, on other episodes, for what they looked like
-    ev = jax.device_get(progs.evaluate(run.actor, jax.random.fold_in(k_eval, 1), hyper, pol))
+    # what the judged episodes looked like: the first round's (a second run of the program
+    # only for the plots doubled the cost of a judging in MJX on a CPU)
+    ev = evs[0]
     result.update(
         checkpoint=str(run.checkpoint),
         iteration=int(run.meta["iteration"]),

@@ -384,7 +384,11 @@ def rounds(progs: Programs, actor, hyper: Hyper, key, n: int, pol: Policy | None
 def episodes(progs: Programs, actor, hyper: Hyper, key, n: int, pol: Policy | None = None):
     """(EpisodeSums, each episode's end metrics) of `rounds`: the end metrics are
     concatenated along the episode axis (after the member axis of a sweep)."""
-    evs = rounds(progs, actor, hyper, key, n, pol)
+    return summed(progs, rounds(progs, actor, hyper, key, n, pol))
+
+
+def summed(progs: Programs, evs) -> tuple:
+    """(EpisodeSums, end metrics) of evaluation rounds (`rounds`), as `episodes` returns."""
     total = jax.tree.map(lambda *xs: sum(xs[1:], xs[0]), *[ev.sums for ev in evs])
     axis = 1 if progs.members else 0
     return total, jax.tree.map(lambda *xs: np.concatenate(xs, axis=axis), *[ev.end for ev in evs])
