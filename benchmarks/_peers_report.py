@@ -292,13 +292,49 @@ def aims_markdown(a: dict) -> str:
     return "\n".join(lines)
 
 
+def per_cpu(s: dict) -> dict:
+    """Per CPU model, per trainer and setting: its seeds' env steps/s, wall clock to the best
+    constant's return and final return (wall-clock figures compare only within one CPU)."""
+    best = s["baselines"]["curve_best_constant_return"]
+    out: dict = {}
+    for key, recs in s["records"].items():
+        for seed, r in sorted(recs, key=lambda x: x[0]):
+            row = out.setdefault(_cpu(r["machine"]), {}).setdefault(key, [])
+            row.append({"seed": seed, "env_steps_per_s": r["env_steps_per_s"],
+                        "reach_s": _reach(r["curve"], best, "wall_s"),
+                        "return": r["final"]["learned"]["reward"],
+                        "held": r["final"]["learned"]["held"]})  # fmt: skip
+    return out
+
+
+def _secs(x) -> str:
+    return "never" if x is None else f"{x:.0f} s"
+
+
+def per_cpu_markdown(pc: dict) -> str:
+    lines = ["", "Per CPU (each seed: env steps/s, s to the best constant's return, final "
+             "return):", "", "| CPU | trainer | setting | seeds |",
+             "|---|---|---|---|"]  # fmt: skip
+    for cpu, rows in pc.items():
+        for key in sorted(rows, key=lambda k: (ORDER.index(k.split("/")[0]), k.split("/")[1])):
+            t, setting = key.split("/")
+            cells = "; ".join(
+                f"s{x['seed']}: {x['env_steps_per_s']:,.0f}/s, {_secs(x['reach_s'])}, "
+                f"{x['return']:.1f}"
+                for x in rows[key]
+            )
+            lines.append(f"| {cpu} | {NAMES[t]} | {setting} | {cells} |")
+    return "\n".join(lines)
+
+
 def report(out: Path) -> dict:
     s = summarise(out)
     s["aims"] = aims(s, s["records"])
+    s["per_cpu"] = per_cpu(s)
     (out / "peers.json").write_text(
         json.dumps({k: v for k, v in s.items() if k not in ("runs", "records")}, indent=1) + "\n"
     )
-    md = markdown(s) + "\n" + aims_markdown(s["aims"])
+    md = markdown(s) + "\n" + aims_markdown(s["aims"]) + "\n" + per_cpu_markdown(s["per_cpu"])
     (out / "table.md").write_text(md + "\n")
     figure(s, out / "curves.png")
     print(md)

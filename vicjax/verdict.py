@@ -64,10 +64,12 @@ def judge_members(dirs: list[Path], test: compare.Episodes, mass: np.ndarray) ->
     out = []
     for d in dirs:
         r = runner.restore(d)
-        spec = vcfg.with_values(r.config, {"env.num_envs": test.progs.spec.num_envs}).spec()
-        if spec != test.progs.spec:
+        # judged in the test's engine and batch: the rest of its task must be the study's
+        cfg = vcfg.with_values(r.config, {"env.num_envs": test.progs.spec.num_envs,
+                                          "env.engine": test.progs.spec.env.engine})  # fmt: skip
+        if cfg.spec() != test.progs.spec:
             raise SystemExit(f"{d}: its task is not the study's (another spec)")
-        hyper = r.config.hyper()
+        hyper = cfg.hyper()
         own = compare.outcomes(runner.rounds(test.progs, r.actor, hyper, test.key, test.n), test.n)
         if not np.array_equal(own["mass"], mass):
             raise RuntimeError(f"{d} was judged on other episodes than the baselines")
