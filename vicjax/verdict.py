@@ -192,7 +192,7 @@ def main(argv=None) -> int:
 
     def save(c):
         search_path.write_text(json.dumps(c, indent=1) + "\n")
-        print(f"  chose {sorted(c)[-1]}: {len(c)} choices saved", flush=True)
+        print(f"  chose {list(c)[-1]}: {len(c)} choices saved", flush=True)
 
     sel = episodes(cfg, SELECTION_SEED, args.selection_episodes)
     per_bin = episodes(cfg, PER_BIN_SEED, args.per_bin_episodes)
