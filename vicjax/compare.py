@@ -402,6 +402,13 @@ def oracle_edges(selection: Episodes, bin_kg: float) -> np.ndarray:
     return np.append(edges, hi) if edges[-1] < hi - 1e-9 else edges
 
 
+def _per_bin_episodes(selection: Episodes, per_bin: Episodes | int | None) -> Episodes:
+    """The oracles' episodes: `per_bin` itself, or a count (default all) of the selection's."""
+    if per_bin is None or isinstance(per_bin, int):
+        return dataclasses.replace(selection, n=per_bin or selection.n)
+    return per_bin
+
+
 def search_choices(
     selection: Episodes,
     start_k,
@@ -415,8 +422,7 @@ def search_choices(
     oracles): "constant", "schedule", and "constant_oracle/B", "schedule_oracle/B" per mass
     bin B. Resumable: `chosen` holds choices made before, which are not searched again;
     `on_choice(chosen)` is called after every new one (to save it)."""
-    if per_bin is None or isinstance(per_bin, int):
-        per_bin = dataclasses.replace(selection, n=per_bin or selection.n)
+    per_bin = _per_bin_episodes(selection, per_bin)
     chosen = dict(chosen or {})
 
     def choose(name, fn):
@@ -478,8 +484,7 @@ def searched_baselines(
     selection's; on the test episodes each episode takes its bin's choice, in one pass).
     Per-episode test outcomes under "test", every choice and its cost under "chosen";
     resumable (`search_choices`)."""
-    if per_bin is None or isinstance(per_bin, int):
-        per_bin = dataclasses.replace(selection, n=per_bin or selection.n)
+    per_bin = _per_bin_episodes(selection, per_bin)
     for name, eps in (("baselines", selection), ("oracles", per_bin)):
         if np.array_equal(np.asarray(eps.key), np.asarray(test.key)):
             raise ValueError(
