@@ -1,6 +1,7 @@
 """Shared fixtures and the test session's compilation bookkeeping.
 
-- XLA's CPU backend at LLVM -O1 (see below): the suite's programs compile in less time.
+- XLA's CPU backend at LLVM -O1 with its older loop emitters (see below): the suite's
+  programs compile in less time.
 - One persistent XLA compilation cache for the session and the subprocesses some tests start
   (a program compiled once is loaded, not compiled again). It lives outside the clone, in the
   user's cache folder, so repeated local runs are warm; CI points VICJAX_JAX_CACHE at an
@@ -28,11 +29,34 @@ os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES", "0")
 # (measured on the 2-core CPU, 2026-12-18: a cold suite 522 s -> 357 s). The level changes
 # float32 results in their last bits (the smoke sweep's returns by up to 1e-5 relative between
 # -O0 and -O1, measured 2026-12-22), so a test compares only programs compiled at one level.
-# -O0 compiles faster still but steps MJX several times slower. Setting the option yourself
-# in XLA_FLAGS keeps yours.
+# -O0 is not used: its float32 tanh does not saturate (tanh(-12) = -0.9999998, not -1, with
+# a gradient of 3.6e-7 instead of 0), which the TD3 saturation test needs as -O1 and -O2 have
+# it. Setting the option yourself in XLA_FLAGS keeps yours.
 if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
     _flags = os.environ.get("XLA_FLAGS", "")
     os.environ["XLA_FLAGS"] = f"{_flags} --xla_backend_optimization_level=1".strip()
+
+# XLA:CPU's older loop emitters instead of its MLIR fusion emitters: they compile the same
+# programs in about half the time (a cold suite 592 s -> see BENCHMARKS.md, 2-core AMD EPYC,
+# 2026-12-22; the MJX agreement program 29 s -> 20 s), with the same results at -O1 (tanh
+# saturates; every test passes). XLA stops the process on a flag it does not know, so the
+# flag is tried once in a child process first (the xdist workers inherit the answer).
+_FUSION = "--xla_cpu_use_fusion_emitters=false"
+if "xla_cpu_use_fusion_emitters" not in os.environ.get("XLA_FLAGS", "") and not os.environ.get(
+    "VICJAX_TRIED_FUSION_FLAG"
+):
+    import subprocess
+    import sys
+
+    _try = f"{os.environ['XLA_FLAGS']} {_FUSION}"
+    _probe = subprocess.run(
+        [sys.executable, "-c", "import jax; jax.jit(lambda x: x + 1)(1.0).block_until_ready()"],
+        env={**os.environ, "XLA_FLAGS": _try, "JAX_PLATFORMS": "cpu"},
+        capture_output=True,
+    )
+    os.environ["VICJAX_TRIED_FUSION_FLAG"] = "1"
+    if _probe.returncode == 0:
+        os.environ["XLA_FLAGS"] = _try
 
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
