@@ -157,3 +157,25 @@ def test_one_call_for_a_sweeps_worlds_equals_a_call_per_member():
         np.testing.assert_array_equal(together.qpos[i], alone.qpos)
         np.testing.assert_array_equal(together.qvel[i], alone.qvel)
     assert not np.allclose(together.qpos[0], together.qpos[2])  # the members really differ
+
+
+def test_every_registered_engine_declares_the_contract():
+    """Each name of `engines.ENGINES` loads a class that answers to that name, declares how
+    many devices one process may give it and has the contract's methods; C MuJoCo's is one
+    (its host models are per process), and `runner.devices_for` reads that declaration rather
+    than the engine's name. Catches an engine registered under another's name, a class
+    without the device rule, and the rule lost for C MuJoCo."""
+    from vicjax.env import engines
+
+    assert engines.ENGINES == E.ENGINES and set(engines.ENGINES) == {"mjx", "mujoco"}
+    for name in engines.ENGINES:
+        cls = engines.engine_class(name)
+        assert cls.name == name
+        most = cls.devices_per_process
+        assert most is None or (isinstance(most, int) and most >= 1)
+        for method in ("create", "run", "run_closed"):
+            assert callable(getattr(cls, method))
+    assert engines.engine_class("mujoco").devices_per_process == 1
+    assert engines.engine_class("mjx").devices_per_process is None
+    with pytest.raises(ValueError, match="env.engine"):
+        engines.engine_class("bullet")

@@ -59,7 +59,7 @@ def test_only_the_adapters_import_other_libraries():
 
 
 @pytest.mark.parametrize(
-    "name", ["env/ur5", "env/tasks", "env/interfaces", "env/types", "env/batched"]
+    "name", ["env/ur5", "env/tasks", "env/interfaces", "env/arm", "env/types", "env/batched"]
 )
 def test_only_the_engines_touch_a_physics_engine(name):
     """The engine is a strategy chosen by name in `env/engines.py`: the environment, its tasks
@@ -72,3 +72,33 @@ def test_only_the_engines_touch_a_physics_engine(name):
         tree = ast.parse((PKG / f"{name}.py").read_text())
         names = {n.value for n in ast.walk(tree) if isinstance(n, ast.Constant)}
         assert not names & {"mjx", "mujoco"}
+
+
+@pytest.mark.parametrize("name", ["env/tasks", "env/interfaces", "env/arm", "env/types"])
+def test_the_environments_parts_never_import_the_environment(name):
+    """Tasks and interfaces read the arm through `vicjax.env.arm` and are typed by its `Rig`,
+    so `vicjax.env.ur5` (which builds them) is imported by none of them, not even for type
+    checking. Catches the circle ur5 <-> tasks / interfaces coming back."""
+    assert "vicjax.env.ur5" not in _imports(name)
+
+
+def test_no_module_tests_a_task_or_an_engine_by_its_name():
+    """What a task or an engine means is declared on its class (`env/tasks.py`'s judged_by,
+    runs_to_time_limit, comparison; `env/engines.py`'s devices_per_process), so no module
+    compares env.task, env.phase's task or env.engine with a name. Catches a
+    `spec.env.task == "precision"` or `engine == "mujoco"` branch coming back (the trainer,
+    the sweep and the comparison would then miss a new task or engine)."""
+    found = []
+    for path in sorted(PKG.rglob("*.py")):
+        tree = ast.parse(path.read_text())
+        for node in ast.walk(tree):
+            if not isinstance(node, ast.Compare):
+                continue
+            sides = [node.left, *node.comparators]
+            named = any(
+                isinstance(s, ast.Attribute) and s.attr in ("task", "engine") for s in sides
+            )
+            literal = any(isinstance(s, ast.Constant) and isinstance(s.value, str) for s in sides)
+            if named and literal:
+                found.append(f"{path.relative_to(PKG)}:{node.lineno}")
+    assert not found, found

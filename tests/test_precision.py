@@ -52,6 +52,32 @@ def test_the_task_picks_its_strategy_and_its_rules():
         vcfg.load(PRECISION[0], ['env.task="precise"'])
 
 
+def test_every_task_declares_what_the_trainer_and_the_comparison_ask():
+    """The registry is the one list of tasks: env.task's choices are read from it, each
+    (phase, task) pair builds its own class, and each class says how a baseline is scored
+    and which comparison a sweep runs. Catches a task registered under another's name or
+    phase, the precision lift scored by success (its best constant would then be the one
+    that passes through the goal, not the one that holds it) and a thesis task sent to the
+    return-based comparison."""
+    from vicjax.env import tasks
+
+    assert E.TASKS == tasks.TASKS == ("thesis", "precision")
+    seen = set()
+    for cls in tasks.TASK_CLASSES:
+        assert (cls.phase, cls.name) not in seen
+        seen.add((cls.phase, cls.name))
+        assert tasks.task_class(cls.phase, cls.name) is cls
+        assert set(cls.judged_by) <= {"success", "held", "reward"} and cls.judged_by
+        assert cls.comparison in ("thesis", "return")
+        # a task held to its limit is scored by what it pays for, never by the first arrival
+        assert cls.runs_to_time_limit == (cls.judged_by == ("reward",))
+    assert tasks.task_class("lift", "precision") is E.PrecisionLiftTask
+    assert E.PrecisionLiftTask.comparison == "return" and E.LiftTask.comparison == "thesis"
+    assert tasks.task_class("approach", "thesis") is E.ApproachTask
+    with pytest.raises(ValueError, match="needs env.phase = 'lift'"):
+        tasks.task_class("approach", "precision")
+
+
 @pytest.mark.parametrize("path", PRECISION, ids=lambda p: p.stem)
 def test_precision_configs_can_hold_the_heaviest_cube_and_observe_time(path):
     """Each precision experiment can hold its heaviest cube within success_dist at its

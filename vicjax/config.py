@@ -63,7 +63,7 @@ CODE_K_LIMIT = 150.0
 
 @dataclasses.dataclass(frozen=True)
 class EnvSection:
-    phase: str = _f("lift", "static", choices=vic_env.TASKS, contract=True)
+    phase: str = _f("lift", "static", choices=vic_env.PHASES, contract=True)
     controller: str = _f("vic", "traced", choices=dyn.CONTROLLERS, contract=True)
     interface: str = _f("admittance", "static", choices=robot.INTERFACES, contract=True)
     obs: str = _f("thesis", "static", choices=vic_env.OBS_MODES, contract=True)
@@ -122,7 +122,7 @@ class EnvSection:
     end_on_success: bool = _f(True, "traced", doc="thesis: the first arrival ends the episode")
     hold_steps: int = _f(5, "traced", 1, 10_000, doc="held: within success_dist this long")
     task: str = _f(
-        "thesis", "static", choices=vic_env.TASK_KINDS,
+        "thesis", "static", choices=vic_env.TASKS,
         doc="thesis: the thesis's reward and success; precision: the precision lift (held "
         "within success_dist to the end, a bonus per step held, a cost per kN/m of stiffness)",
     )  # fmt: skip
@@ -389,6 +389,7 @@ def _check_rules(cfg: Config) -> None:
     try:
         vic_env.check_mass_range(*e.mass_range)
         vic_env.check_config(cfg.spec().env)
+        task = vic_env.task_class(e.phase, e.task)
     except ValueError as err:
         raise ConfigError(str(err)) from None
     if not e.k_range[0] <= e.k_range[1]:
@@ -397,10 +398,10 @@ def _check_rules(cfg: Config) -> None:
         )
     if e.law == "thesis_code":
         _check_code_stiffness(e)
-    if e.task == "precision" and e.end_on_success:
+    if task.runs_to_time_limit and e.end_on_success:
         raise ConfigError(
-            "env.end_on_success must be false with env.task = 'precision' (the precision lift "
-            "is held to the end of the episode)"
+            f"env.end_on_success must be false with env.task = {e.task!r} (its episode is held "
+            f"to its time limit)"
         )
     if e.payload_comp > 0.0 and e.interface != "admittance":
         raise ConfigError(

@@ -28,6 +28,8 @@ import numpy as np
 from vicjax import checkpoint as ckpt
 from vicjax import config as vcfg
 from vicjax import distributed, parallel
+from vicjax.env.engines import engine_class
+from vicjax.env.tasks import task_class
 from vicjax.td3 import td3_init
 from vicjax.trainer import (
     BIN_NAMES,
@@ -282,18 +284,20 @@ def member_programs(spec: TrainSpec, devices: list) -> Programs:
 def devices_for(spec: TrainSpec, devices: int) -> list:
     """The devices `train.devices` asks for (every process's, after
     `distributed.initialize`); refuses what the machine or the engine cannot meet (a
-    ConfigError naming the field). The C MuJoCo engine steps a process's worlds on its host's
-    CPU threads, through one pool of host models: a process may give it one device."""
+    ConfigError naming the field): an engine declares how many devices one process may give
+    it (`Engine.devices_per_process`; C MuJoCo's one pool of host models takes one)."""
     try:
         found = parallel.resolve(devices)
     except parallel.DeviceError as err:
         raise vcfg.ConfigError(str(err)) from None
     per_process = max(collections.Counter(d.process_index for d in found).values())
-    if spec.env.engine == "mujoco" and per_process > 1:
+    most = engine_class(spec.env.engine).devices_per_process
+    if most is not None and per_process > most:
+        per = "one device" if most == 1 else f"{most} devices"
         raise vcfg.ConfigError(
             f"train.devices = {devices} takes {per_process} devices of one process, but "
-            f"env.engine = 'mujoco' steps a process's worlds on its own CPU threads: one "
-            f"device per process (start one process per device: --num-processes)"
+            f"env.engine = {spec.env.engine!r} takes {per} per process (it steps a process's "
+            f"worlds on that host's CPU threads; start one process per device: --num-processes)"
         )
     return found
 
@@ -437,7 +441,7 @@ def baselines(progs: Programs, actor, hyper: Hyper, key, n: int, grid: int) -> d
     values = np.linspace(-1.0, 1.0, grid)
     # the task's own metric first: the precision lift is judged by its return (which pays for
     # holding and for stiffness), the thesis's tasks by success, then held, then return
-    order = ("reward",) if progs.spec.env.task == "precision" else ("success", "held", "reward")
+    order = task_class(progs.spec.env.phase, progs.spec.env.task).judged_by
     best, best_score, best_action = None, None, None
     for a in itertools.product(values, repeat=progs.spec.td3.act_dim):
         out = _outcomes(episodes(progs, actor, hyper, key, n, policy(progs, 1, a, members))[1])

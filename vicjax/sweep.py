@@ -46,6 +46,7 @@ import numpy as np
 from vicjax import checkpoint as ckpt
 from vicjax import compare, distributed, parallel, plots, runner
 from vicjax import config as vcfg
+from vicjax.env.tasks import task_class
 from vicjax.trainer import Hyper, make_trainer
 
 
@@ -285,8 +286,8 @@ def judge(g: Group, progs: runner.Programs, actor, rows: list[list[dict]]):
     n_eval = cfg.train.eval_episodes
     sums = runner.evaluate(progs, actor, g.hyper, g.eval_keys, n_eval)
     base = comparison = None
-    precision = spec.env.task == "precision"
-    if cfg.train.baselines and precision:
+    by_return = task_class(spec.env.phase, spec.env.task).comparison == "return"
+    if cfg.train.baselines and by_return:
         # every member on the first member's episodes, against the constants, the per-mass
         # oracle, fixed and random on the same ones, by the task's return
         comparison = compare.compare(

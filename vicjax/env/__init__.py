@@ -5,6 +5,8 @@
 - `ur5`: `UR5Env`, the single-environment core (reset, control step, observation, reward,
   termination);
 - `tasks`: what an episode is (approach, lift, precision lift) and the rewards;
+- `arm`: what tasks, interfaces and the core need of the arm (grasp, TCP, the law's inputs,
+  the payload feedforward), and `Rig`, what a task or an interface may read of the env;
 - `interfaces`: how the law reaches the arm (the two admittance laws through the servos, the
   torque law);
 - `engines`: the engine contract and the engines by name (`env.engine`);
@@ -17,6 +19,7 @@ Everything a user or another module needs is importable from here (`from vicjax 
 
 from vicjax import kinematics
 from vicjax.env.batched import Environment
+from vicjax.env.engines import ENGINES, Engine, engine_class
 from vicjax.env.interfaces import (
     AdmittanceInterface,
     ThesisCodeAdmittance,
@@ -27,6 +30,8 @@ from vicjax.env.tasks import (
     CUBE_SPAWN_HIGH,
     CUBE_SPAWN_LOW,
     LIFT_HEIGHT,
+    TASK_CLASSES,
+    TASKS,
     THESIS_LIFT_GOAL_XY,
     UPPER_HIGH,
     UPPER_LOW,
@@ -36,18 +41,17 @@ from vicjax.env.tasks import (
     Start,
     make_task,
     precision_reward,
+    task_class,
     thesis_reward,
 )
 from vicjax.env.types import (
-    ENGINES,
     GOAL_MODES,
     LAWS,
     MASS_LIMIT,
     MAX_JOINT_SPEED,
     OBS_MODES,
+    PHASES,
     SERVOS,
-    TASK_KINDS,
-    TASKS,
     WORKSPACE_HIGH,
     WORKSPACE_LOW,
     EnvConfig,
@@ -71,9 +75,10 @@ __all__ = [
     "MASS_LIMIT",
     "MAX_JOINT_SPEED",
     "OBS_MODES",
+    "PHASES",
     "SERVOS",
     "TASKS",
-    "TASK_KINDS",
+    "TASK_CLASSES",
     "THESIS_LIFT_GOAL_XY",
     "UPPER_HIGH",
     "UPPER_LOW",
@@ -81,6 +86,7 @@ __all__ = [
     "WORKSPACE_LOW",
     "AdmittanceInterface",
     "ApproachTask",
+    "Engine",
     "EnvConfig",
     "EnvParams",
     "EnvState",
@@ -96,10 +102,12 @@ __all__ = [
     "UR5Env",
     "check_config",
     "check_mass_range",
+    "engine_class",
     "float_dtype",
     "kinematics",
     "make_interface",
     "make_task",
+    "task_class",
     "precision_reward",
     "thesis_reward",
 ]

@@ -11,6 +11,7 @@ the oracle the tests hold the law's model of the arm (`vicjax.arm_model`) to.
 from __future__ import annotations
 
 import dataclasses
+from typing import ClassVar
 
 import jax
 import jax.numpy as jnp
@@ -45,7 +46,10 @@ class MjxEngine:
 
     robot: Robot
     model: mjx.Model
-    name: str = "mjx"
+    name: ClassVar[str] = "mjx"
+    devices_per_process: ClassVar[int | None] = (
+        None  # MJX's worlds are arrays: any number of devices
+    )
 
     @classmethod
     def create(cls, robot: Robot) -> MjxEngine:

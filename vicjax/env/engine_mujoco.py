@@ -24,6 +24,7 @@ import copy
 import dataclasses
 import os
 import threading
+from typing import ClassVar
 
 import jax
 import mujoco
@@ -134,7 +135,8 @@ class MujocoEngine:
 
     robot: Robot
     worlds: HostWorlds
-    name: str = "mujoco"
+    name: ClassVar[str] = "mujoco"
+    devices_per_process: ClassVar[int | None] = 1  # one pool of host models per process
 
     @classmethod
     def create(cls, robot: Robot, nthread: int | None = None) -> MujocoEngine:

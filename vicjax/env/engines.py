@@ -15,21 +15,57 @@ environment vmaps it; a batched engine sees the whole batch at once):
 "mjx" (`engine_mjx.MjxEngine`: MJX, everything in one XLA program, the GPU engine) and
 "mujoco" (`engine_mujoco.MujocoEngine`: C MuJoCo on the CPU's threads, called from inside the
 jitted program). Each is imported only when chosen, so a C MuJoCo run never loads MJX.
+
+Each engine class declares what the trainer must know of it (`Engine`): its name and how many
+devices one process may give it (`devices_per_process`: C MuJoCo steps a process's worlds
+through one pool of host models on that host's threads, so 1; MJX any). `ENGINES` is read from
+the registry below, the one place an engine is named: adding one is its module and a line.
 """
 
 from __future__ import annotations
 
-from vicjax.env.types import ENGINES
+from typing import Any, ClassVar, Protocol
 
 
-def make(name: str, robot):
+class Engine(Protocol):
+    """The engine contract (the module docstring): what the environment and the trainer use."""
+
+    name: ClassVar[str]  # its env.engine name
+    devices_per_process: ClassVar[int | None]  # the most devices one process may give it
+
+    @classmethod
+    def create(cls, robot) -> Engine: ...
+
+    def run(self, mass, phys, ctrl) -> Any: ...
+
+    def run_closed(self, mass, phys, steps: int, control) -> Any: ...
+
+
+def _mjx() -> type[Engine]:
+    from vicjax.env.engine_mjx import MjxEngine
+
+    return MjxEngine
+
+
+def _mujoco() -> type[Engine]:
+    from vicjax.env.engine_mujoco import MujocoEngine
+
+    return MujocoEngine
+
+
+_REGISTRY = {"mjx": _mjx, "mujoco": _mujoco}  # name -> the engine class, imported when asked
+ENGINES = tuple(_REGISTRY)
+
+
+def engine_class(name: str) -> type[Engine]:
+    """The engine class called `name` (ValueError naming env.engine for another name)."""
+    if name not in _REGISTRY:
+        raise ValueError(f"env.engine must be one of {list(ENGINES)}, got {name!r}")
+    cls = _REGISTRY[name]()
+    assert cls.name == name, (cls, name)
+    return cls
+
+
+def make(name: str, robot) -> Engine:
     """The engine called `name` for a loaded scene (`vicjax.robot.Robot`)."""
-    if name == "mjx":
-        from vicjax.env.engine_mjx import MjxEngine
-
-        return MjxEngine.create(robot)
-    if name == "mujoco":
-        from vicjax.env.engine_mujoco import MujocoEngine
-
-        return MujocoEngine.create(robot)
-    raise ValueError(f"env.engine must be one of {list(ENGINES)}, got {name!r}")
+    return engine_class(name).create(robot)

@@ -19,16 +19,14 @@ from the engine, so every engine runs the same law.
 from __future__ import annotations
 
 import dataclasses
-from typing import TYPE_CHECKING
 
 import jax.numpy as jnp
 
 from vicjax import dynamics as dyn
 from vicjax import kinematics
+from vicjax.env import arm
+from vicjax.env.arm import Rig
 from vicjax.env.types import WORKSPACE_HIGH, WORKSPACE_LOW, EnvConfig, EnvParams, EnvState, Physics
-
-if TYPE_CHECKING:
-    from vicjax.env.ur5 import UR5Env
 
 
 class _ServoInterface:
@@ -39,14 +37,14 @@ class _ServoInterface:
     def arm_ctrl(self, q_arm):
         return q_arm  # the servos hold the start pose
 
-    def joint_target(self, env: UR5Env, state: EnvState, action, params: EnvParams):
+    def joint_target(self, env: Rig, state: EnvState, action, params: EnvParams):
         """q_c, the joint target of the control step."""
         p_c, q = self.command(env, state, action, params)
         return dyn.ik_dls(
-            kinematics.tcp_kinematics, q, p_c, env.grasp_rotation(q.dtype), env.cfg.ik_iters
+            kinematics.tcp_kinematics, q, p_c, arm.grasp_rotation(q.dtype), env.cfg.ik_iters
         )
 
-    def servo_targets(self, env: UR5Env, state: EnvState, q_c, params: EnvParams):
+    def servo_targets(self, env: Rig, state: EnvState, q_c, params: EnvParams):
         """The ctrl of every physics step of the period (steps, nu): the arm servos' target
         moves linearly from the measured q to q_c over the move (env.control_dt), streamed like
         a real UR5 servo command so that a 0.2 m step does not jerk the cube loose, then stays
@@ -54,7 +52,7 @@ class _ServoInterface:
         offsets it; the fingers keep their command."""
         cfg, r, d = env.cfg, env.robot, state.data
         q0 = d.qpos[r.arm_qpos]
-        offset = env.payload_offset(q_c, state.mass, params)
+        offset = arm.payload_offset(r, q_c, env.task.payload(state.mass), params)
         frac = jnp.arange(1, cfg.substeps + 1, dtype=q0.dtype) / cfg.substeps
         frac = jnp.concatenate([frac, jnp.ones((cfg.settle_substeps,), q0.dtype)])
         targets = q0 + frac[:, None] * (q_c - q0) + offset
@@ -62,7 +60,7 @@ class _ServoInterface:
             jnp.broadcast_to(d.ctrl, (frac.shape[0], d.ctrl.shape[0])).at[:, r.arm_act].set(targets)
         )
 
-    def control(self, env: UR5Env, state: EnvState, action, params: EnvParams) -> Physics:
+    def control(self, env: Rig, state: EnvState, action, params: EnvParams) -> Physics:
         q_c = self.joint_target(env, state, action, params)
         return env.engine.run(state.mass, state.data, self.servo_targets(env, state, q_c, params))
 
@@ -77,10 +75,10 @@ class AdmittanceInterface(_ServoInterface):
         """The translational K the action chooses, N/m."""
         return dyn.impedance(controller, action, params.law).k[:3]
 
-    def command(self, env: UR5Env, state: EnvState, action, params: EnvParams):
+    def command(self, env: Rig, state: EnvState, action, params: EnvParams):
         """(p_c, q) the law's position command (m) for the state and the measured joints."""
         cfg, law = env.cfg, params.law
-        s, err, xdot = env.law_inputs(state.data, state.goal)
+        s, err, xdot = arm.law_inputs(env.robot, state.data, state.goal)
         ts = dyn.task_space(s.jac, s.mass, s.bias, s.grav, s.jdot_qdot, law.singular_damping)
         p_c = dyn.admittance_position(
             params.controller, cfg.phase, action, err, xdot, ts, s.pos, state.mass,
@@ -106,9 +104,9 @@ class ThesisCodeAdmittance(_ServoInterface):
         """The translational K the action chooses, N/m (the code's K is per cm)."""
         return dyn.thesis_code_impedance(controller, action, params.code).k[:3] * dyn.CM_PER_M
 
-    def command(self, env: UR5Env, state: EnvState, action, params: EnvParams):
+    def command(self, env: Rig, state: EnvState, action, params: EnvParams):
         """(p_c, q) the law's position command (m) for the state and the measured joints."""
-        s, err, xdot = env.law_inputs(state.data, state.goal)
+        s, err, xdot = arm.law_inputs(env.robot, state.data, state.goal)
         ts = dyn.task_space(s.jac, s.mass, s.bias, s.grav, s.jdot_qdot, params.law.singular_damping)
         code = params.code._replace(t=env.cfg.control_dt)
         p_c = dyn.thesis_code_command(
@@ -130,16 +128,16 @@ class TorqueInterface:
         """The translational K the action chooses, N/m."""
         return dyn.impedance(controller, action, params.law).k[:3]
 
-    def torque(self, env: UR5Env, phys: Physics, goal, action, params: EnvParams):
+    def torque(self, env: Rig, phys: Physics, goal, action, params: EnvParams):
         """The ctrl of one physics step: the law on that step's own state."""
         r, law = env.robot, params.law
-        s, err, xdot = env.law_inputs(phys, goal)
+        s, err, xdot = arm.law_inputs(r, phys, goal)
         ts = dyn.task_space(s.jac, s.mass, s.bias, s.grav, s.jdot_qdot, law.singular_damping)
         limit = jnp.asarray(r.torque_limit, phys.qpos.dtype)
         tau = dyn.torque_command(params.controller, action, err, xdot, ts, s.jac, limit, law)
         return phys.ctrl.at[r.arm_act].set(tau)
 
-    def control(self, env: UR5Env, state: EnvState, action, params: EnvParams) -> Physics:
+    def control(self, env: Rig, state: EnvState, action, params: EnvParams) -> Physics:
         def law(phys):
             return self.torque(env, phys, state.goal, action, params)
 

@@ -5,22 +5,27 @@ counts as dropped, what the arm carries, and the rewards: the thesis's (`thesis_
 thesis 3.3 / 4.2) and the precision lift's (`precision_reward`, three named terms). A task is a
 small strategy object chosen once, when the environment is created (`make_task`); the
 environment's step never tests its name.
+
+Each task class also declares what the configuration, the trainer and the comparison ask of it
+(`name` and `phase`, the env.task and env.phase it answers to; `judged_by`, the metrics a
+baseline is chosen by, in order; `runs_to_time_limit`; `comparison`, the baselines a sweep's
+members are judged against), so nothing outside this module tests a task's name. `TASK_CLASSES`
+is the one registry: a new task is its class and a line there.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from typing import TYPE_CHECKING, NamedTuple
+from typing import ClassVar, NamedTuple
 
 import jax
 import jax.numpy as jnp
 
 from vicjax import dynamics as dyn
 from vicjax import kinematics
+from vicjax.env import arm
+from vicjax.env.arm import Rig
 from vicjax.env.types import EnvConfig, EnvParams, Physics
-
-if TYPE_CHECKING:
-    from vicjax.env.ur5 import UR5Env
 
 CUBE_SPAWN_LOW = (0.35, -0.15)
 CUBE_SPAWN_HIGH = (0.60, 0.15)
@@ -51,9 +56,22 @@ class LiftTask:
     """The cube starts grasped on the table; the goal is above it (thesis-fixed or random)."""
 
     goal_mode: str
+    name: ClassVar[str] = "thesis"  # env.task
+    phase: ClassVar[str] = "lift"  # env.phase
+    # a baseline's score, in order: the thesis's success, then held, then return
+    judged_by: ClassVar[tuple[str, ...]] = ("success", "held", "reward")
+    # the episode must run to its time limit (env.end_on_success = false)
+    runs_to_time_limit: ClassVar[bool] = False
+    # a sweep's baselines (train.baselines): "thesis" (`runner.baselines`: random, exploring,
+    # the best constant) or "return" (`vicjax.compare`: constants, per-mass oracle, fixed, random)
+    comparison: ClassVar[str] = "thesis"
 
-    def start(self, env: UR5Env, keys, cube, dtype) -> Start:
-        q, qpos = env._grasped(cube)
+    @classmethod
+    def from_config(cls, cfg: EnvConfig):
+        return cls(cfg.goal)
+
+    def start(self, env: Rig, keys, cube, dtype) -> Start:
+        q, qpos = arm.grasped(env.robot, cube, env.cfg.reset_ik_iters)
         # the grasp reached by IK, not the sampled point, is where the cube really sits
         cube = qpos[env.robot.cube_qpos[:3]]
         if self.goal_mode == "thesis":
@@ -62,7 +80,7 @@ class LiftTask:
             goal = uniform(keys.goal, UPPER_LOW, UPPER_HIGH, dtype)
         return Start(qpos, q, goal, jnp.zeros((), dtype), cube[2])
 
-    def dropped(self, env: UR5Env, d: Physics, tcp, params: EnvParams):
+    def dropped(self, env: Rig, d: Physics, tcp, params: EnvParams):
         off = jnp.linalg.norm(d.qpos[env.robot.cube_qpos[:3]] - tcp)
         return ~(off <= params.drop_dist)
 
@@ -82,6 +100,11 @@ class PrecisionLiftTask(LiftTask):
     `precision_reward`: distance, a bonus for every step held within success_dist, and a cost
     on the stiffness used. Its success is the "held" one (StepMetrics.held)."""
 
+    name: ClassVar[str] = "precision"
+    judged_by: ClassVar[tuple[str, ...]] = ("reward",)  # its return pays for holding and for K
+    runs_to_time_limit: ClassVar[bool] = True
+    comparison: ClassVar[str] = "return"
+
     @staticmethod
     def reward(diff, arrived, near, stiffness, params: EnvParams):
         return precision_reward(diff, near, stiffness, params)
@@ -91,12 +114,22 @@ class PrecisionLiftTask(LiftTask):
 class ApproachTask:
     """The open gripper starts above the table; the goal is the cube's grasp point."""
 
-    def start(self, env: UR5Env, keys, cube, dtype) -> Start:
+    name: ClassVar[str] = "thesis"
+    phase: ClassVar[str] = "approach"
+    judged_by: ClassVar[tuple[str, ...]] = ("success", "held", "reward")
+    runs_to_time_limit: ClassVar[bool] = False
+    comparison: ClassVar[str] = "thesis"
+
+    @classmethod
+    def from_config(cls, cfg: EnvConfig):
+        return cls()
+
+    def start(self, env: Rig, keys, cube, dtype) -> Start:
         r = env.robot
         start = uniform(keys.start, UPPER_LOW, UPPER_HIGH, dtype)
         q_home = jnp.asarray(kinematics.Q_HOME, dtype)
         q = dyn.ik_dls(
-            kinematics.tcp_kinematics, q_home, start, env.grasp_rotation(dtype),
+            kinematics.tcp_kinematics, q_home, start, arm.grasp_rotation(dtype),
             env.cfg.reset_ik_iters,
         )  # fmt: skip
         qpos = jnp.asarray(r.mj_model.qpos0, dtype).at[r.arm_qpos].set(q)
@@ -104,7 +137,7 @@ class ApproachTask:
         qpos = qpos.at[r.cube_qpos].set(jnp.concatenate([cube, jnp.array([1.0, 0, 0, 0], dtype)]))
         return Start(qpos, q, cube, jnp.asarray(r.finger_open, dtype), cube[2])
 
-    def dropped(self, env: UR5Env, d: Physics, tcp, params: EnvParams):
+    def dropped(self, env: Rig, d: Physics, tcp, params: EnvParams):
         return jnp.zeros((), bool)
 
     @staticmethod
@@ -142,10 +175,21 @@ def precision_reward(diff, near, stiffness, params: EnvParams):
     )
 
 
+TASK_CLASSES = (ApproachTask, LiftTask, PrecisionLiftTask)
+TASKS = tuple(dict.fromkeys(c.name for c in TASK_CLASSES))  # env.task's choices
+
+
+def task_class(phase: str, task: str):
+    """The task class for env.phase and env.task (ValueError naming the field otherwise)."""
+    for cls in TASK_CLASSES:
+        if (cls.phase, cls.name) == (phase, task):
+            return cls
+    if task not in TASKS:
+        raise ValueError(f"env.task must be one of {list(TASKS)}, got {task!r}")
+    phases = " or ".join(repr(c.phase) for c in TASK_CLASSES if c.name == task)
+    raise ValueError(f"env.task = {task!r} needs env.phase = {phases}, got {phase!r}")
+
+
 def make_task(cfg: EnvConfig) -> LiftTask | PrecisionLiftTask | ApproachTask:
-    """The task `cfg` asks for (its fields already checked by `check_config`)."""
-    if cfg.phase == "approach":
-        return ApproachTask()
-    if cfg.task == "precision":
-        return PrecisionLiftTask(cfg.goal)
-    return LiftTask(cfg.goal)
+    """The task `cfg` asks for."""
+    return task_class(cfg.phase, cfg.task).from_config(cfg)

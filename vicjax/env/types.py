@@ -17,8 +17,9 @@ import jax
 
 from vicjax import dynamics as dyn
 from vicjax import robot
+from vicjax.env.engines import ENGINES
 
-TASKS = dyn.PHASES  # ("approach", "lift")
+PHASES = dyn.PHASES  # ("approach", "lift"): where the episode starts and what it reaches
 # "rich_error" is "rich" with the goal error x_d - p in centimetres, clipped to +-ERROR_CLIP:
 # near the goal that error is the signal that reveals a carried mass (its sag under a known
 # K, 2-3 mm per kg at the precision lift's K), which the scaled positions carry only as
@@ -26,11 +27,6 @@ TASKS = dyn.PHASES  # ("approach", "lift")
 OBS_MODES = ("thesis", "rich", "rich_error")
 ERROR_UNIT = 0.01  # m
 ERROR_CLIP = 5.0  # units
-# What an episode asks (the lift only): "thesis" is the thesis's reward and success; "precision"
-# is the precision lift (`PrecisionLiftTask`): the cube of unknown mass must be brought to the
-# goal and HELD there within success_dist to the end of the episode, and every step pays for
-# the stiffness used, so the cheapest K that holds depends on the mass.
-TASK_KINDS = ("thesis", "precision")
 GOAL_MODES = ("thesis", "random")
 WORKSPACE_LOW = (0.30, -0.22, 0.02)
 WORKSPACE_HIGH = (0.70, 0.22, 0.47)
@@ -38,7 +34,6 @@ MAX_JOINT_SPEED = 100.0  # rad/s; beyond it the simulation has diverged
 MASS_LIMIT = robot.MAX_CUBE_MASS  # kg; the gripper's friction margin is sized for 4 kg
 LAWS = dyn.LAWS  # ("thesis_text", "thesis_code")
 SERVOS = robot.SERVOS  # ("plain", "gravcomp")
-ENGINES = ("mjx", "mujoco")  # the physics engines (vicjax.env.engines)
 
 
 class Physics(NamedTuple):
@@ -71,7 +66,7 @@ class EnvConfig:
     law: str = "thesis_text"  # the admittance law: the thesis's text (SPEC 2) or code (SPEC 2b)
     servo: str = "plain"  # the arm's joint position servos (robot.SERVOS)
     settle_dt: float = 0.0  # s the joint target is held at q_c after the move (admittance)
-    task: str = "thesis"  # TASK_KINDS
+    task: str = "thesis"  # what an episode asks (tasks.TASKS): the thesis's, or the precision lift
     engine: str = "mjx"  # the physics engine (engines.ENGINES): MJX, or C MuJoCo on the CPU
 
     @property
@@ -110,13 +105,12 @@ def check_config(cfg: EnvConfig) -> None:
     """The rules that tie several fields together (each field's own range and choices are
     declared with it, in `vicjax.config`). ValueError naming the field."""
     for field, value, allowed in (
-        ("env.phase", cfg.phase, TASKS),
+        ("env.phase", cfg.phase, PHASES),
         ("env.interface", cfg.interface, robot.INTERFACES),
         ("env.obs", cfg.obs, OBS_MODES),
         ("env.goal", cfg.goal, GOAL_MODES),
         ("env.law", cfg.law, LAWS),
         ("env.servo", cfg.servo, SERVOS),
-        ("env.task", cfg.task, TASK_KINDS),
         ("env.engine", cfg.engine, ENGINES),
     ):
         if value not in allowed:
@@ -132,11 +126,6 @@ def check_config(cfg: EnvConfig) -> None:
                 f"env.physics_dt ({cfg.physics_dt} s); {ratio:.6g} is not an integer"
                 + (" >= 1" if least else "")
             )
-    if cfg.task == "precision" and cfg.phase != "lift":
-        raise ValueError(
-            f"env.task = 'precision' is the precision lift and needs env.phase = 'lift', "
-            f"got {cfg.phase!r}"
-        )
     if cfg.interface != "admittance":
         # the torque law is one law, applied at every physics step: no servo, no settle
         for field, value, default in (

@@ -35,9 +35,9 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from vicjax import arm_model, kinematics, robot
-from vicjax import dynamics as dyn
-from vicjax.env import engines
+from vicjax import kinematics, robot
+from vicjax.env import arm, engines
+from vicjax.env.arm import float_dtype
 from vicjax.env.batched import Environment
 from vicjax.env.interfaces import (
     AdmittanceInterface,
@@ -213,21 +213,14 @@ class UR5Env(Environment):
             overshoot=overshoot,
         )
 
-    # ---- helpers ----------------------------------------------------------------------------
+    # ---- helpers (the arm's own facts live in vicjax.env.arm) ------------------------------
     @staticmethod
     def grasp_rotation(dtype):
-        return kinematics.tcp_pose(jnp.asarray(kinematics.Q_HOME, dtype))[1]
+        return arm.grasp_rotation(dtype)
 
     def _grasped(self, point):
-        """(q, qpos): the arm by IK from q_home with its TCP at `point` in the grasp
-        orientation, the cube centred between the closed fingers there."""
-        dtype = float_dtype()
-        q_home = jnp.asarray(kinematics.Q_HOME, dtype)
-        q = dyn.ik_dls(
-            kinematics.tcp_kinematics, q_home, point, self.grasp_rotation(dtype),
-            self.cfg.reset_ik_iters,
-        )  # fmt: skip
-        return q, robot.grasp_qpos(self.robot, q)
+        """(q, qpos): the arm grasping the cube at `point` (`arm.grasped`)."""
+        return arm.grasped(self.robot, point, self.cfg.reset_ik_iters)
 
     def grasp_at(self, state: EnvState, points) -> EnvState:
         """`state` (a batch) with every environment's cube grasped at rest at `points` (B, 3),
@@ -247,10 +240,8 @@ class UR5Env(Environment):
         return state._replace(data=data, obs=obs, final_obs=obs, grasp_z=grasp_z)
 
     def tcp(self, d: Physics):
-        """TCP position and velocity from qpos, qvel through the law's DH kinematics (equal to
-        MJX's site by test), so no forward pass is needed to observe."""
-        p, _, jac = kinematics.tcp_kinematics(d.qpos[self.robot.arm_qpos])
-        return p, jac[:3] @ d.qvel[self.robot.arm_dof]
+        """TCP position and velocity (`arm.tcp`)."""
+        return arm.tcp(self.robot, d)
 
     @staticmethod
     def obs_position(obs):
@@ -295,26 +286,10 @@ class UR5Env(Environment):
         return jax.vmap(one)(state, action)
 
     def payload_offset(self, q_c, mass, params: EnvParams):
-        """The servos' payload feedforward as a joint-target offset (rad): kp^-1 J_p^T f with
-        f = -c m g_world the force that holds the carried cube at the TCP (its centre sits
-        there), c = params.payload_comp, J_p evaluated at the target q_c where the arm rests."""
-        r = self.robot
-        _, _, jac = kinematics.tcp_kinematics(q_c)
-        g = jnp.asarray(r.mj_model.opt.gravity, q_c.dtype)
-        hold = -params.payload_comp * self.task.payload(mass) * g
-        return jac[:3].T @ hold / jnp.asarray(r.servo_kp, q_c.dtype)
+        """The servos' feedforward for what the task carries at cube mass `mass`
+        (`arm.payload_offset`)."""
+        return arm.payload_offset(self.robot, q_c, self.task.payload(mass), params)
 
     def law_inputs(self, d: Physics, goal):
-        """(ArmState, x_d - x with the orientation error, xdot = J qdot) of the law's model of
-        the arm (`vicjax.arm_model`) at the world's current joints: the same inputs whatever
-        engine steps the world."""
-        r = self.robot
-        s = arm_model.arm_state(d.qpos[r.arm_qpos], d.qvel[r.arm_dof])
-        r_grasp = self.grasp_rotation(s.pos.dtype)
-        err = jnp.concatenate([goal - s.pos, kinematics.orientation_error(s.rot, r_grasp)])
-        return s, err, s.jac @ s.qdot
-
-
-def float_dtype():
-    """The float dtype of the environment's arrays: float32, or float64 under jax_enable_x64."""
-    return jnp.zeros(()).dtype
+        """The law's inputs at the world's current joints (`arm.law_inputs`)."""
+        return arm.law_inputs(self.robot, d, goal)
