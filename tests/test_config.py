@@ -8,6 +8,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import jax
+import numpy as np
 import pytest
 
 from vicjax import config as vcfg
@@ -251,3 +253,23 @@ def test_a_record_is_read_back_not_compared_as_text():
     assert not vcfg.same(older, vcfg.with_values(cfg, {"td3.preact_cost": 1.0}))
     assert not vcfg.same(text.replace("seed = 0", "seed = 1"), cfg)
     assert not vcfg.same("not toml [", cfg)
+
+
+def test_the_config_defaults_are_the_environments_own():
+    """A default Config builds exactly the environment's own defaults: EnvConfig() and
+    EnvParams() with its LawParams() (all but the thesis code's constants, which the config
+    derives from the section's k_range, k_fixed, xi, k_ad, m_d and d_max). Catches a default
+    written again in EnvSection that drifts from the environment's (a run from a config and
+    a test that builds the environment directly would then differ)."""
+    import vicjax.env as E
+
+    cfg = vcfg.Config()
+    assert cfg.spec().env == E.EnvConfig()
+    got, want = cfg.hyper().env, E.EnvParams()
+    for field in want._fields:
+        if field == "code":
+            continue
+        a, b = jax.tree.leaves(getattr(got, field)), jax.tree.leaves(getattr(want, field))
+        assert len(a) == len(b) and all(
+            np.all(np.asarray(x) == np.asarray(y)) for x, y in zip(a, b, strict=True)
+        ), field

@@ -61,79 +61,107 @@ K_AD_SIGNS = ("as_written", "restoring")
 CODE_K_LIMIT = 150.0
 
 
+# The environment's defaults are the environment's own (EnvConfig, EnvParams, LawParams): each
+# written once, there; a section field adds its role, range and documentation.
+_ENV, _PAR, _LAW = vic_env.EnvConfig(), vic_env.EnvParams(), dyn.LawParams()
+
+
 @dataclasses.dataclass(frozen=True)
 class EnvSection:
-    phase: str = _f("lift", "static", choices=vic_env.PHASES, contract=True)
-    controller: str = _f("vic", "traced", choices=dyn.CONTROLLERS, contract=True)
-    interface: str = _f("admittance", "static", choices=robot.INTERFACES, contract=True)
-    obs: str = _f("thesis", "static", choices=vic_env.OBS_MODES, contract=True)
-    goal: str = _f("thesis", "static", choices=vic_env.GOAL_MODES)
-    num_envs: int = _f(16, "static", 1, 1 << 20)
+    phase: str = _f(_ENV.phase, "static", choices=vic_env.PHASES, contract=True)
+    controller: str = _f(
+        dyn.CONTROLLERS[_PAR.controller], "traced", choices=dyn.CONTROLLERS, contract=True
+    )
+    interface: str = _f(_ENV.interface, "static", choices=robot.INTERFACES, contract=True)
+    obs: str = _f(_ENV.obs, "static", choices=vic_env.OBS_MODES, contract=True)
+    goal: str = _f(_ENV.goal, "static", choices=vic_env.GOAL_MODES)
+    num_envs: int = _f(_ENV.num_envs, "static", 1, 1 << 20)
     control_dt: float = _f(
-        0.2, "static", 0.0, 2.0, lo_open=True,
+        _ENV.control_dt, "static", 0.0, 2.0, lo_open=True,
         doc="s, the move time: the law's dt (the code's t) and the servo ramp's duration; the "
         "period is control_dt + settle_dt; thesis 0.2 lift, 0.5 approach",
     )  # fmt: skip
-    physics_dt: float = _f(0.002, "static", 1e-4, 0.02)
-    episode_steps: int = _f(50, "static", 1, 10_000)
-    ik_iters: int = _f(8, "static", 1, 100)
+    physics_dt: float = _f(_ENV.physics_dt, "static", 1e-4, 0.02)
+    episode_steps: int = _f(_ENV.episode_steps, "static", 1, 10_000)
+    ik_iters: int = _f(_ENV.ik_iters, "static", 1, 100)
     law: str = _f(
-        "thesis_text", "static", choices=dyn.LAWS, contract=True,
+        _ENV.law, "static", choices=dyn.LAWS, contract=True,
         doc="the admittance law: the thesis's equations in SI (SPEC 2) or its code (SPEC 2b)",
     )  # fmt: skip
     servo: str = _f(
-        "plain", "static", choices=robot.SERVOS,
+        _ENV.servo, "static", choices=robot.SERVOS,
         doc="arm joint servos: plain (sag under the arm's weight) or gravcomp (g(q) added)",
     )  # fmt: skip
     settle_dt: float = _f(
-        0.0, "static", 0.0, 2.0,
+        _ENV.settle_dt, "static", 0.0, 2.0,
         doc="s the joint target is held after the move, before the next observation; the "
         "period is control_dt + settle_dt (thesis code: 0.5 s - t)",
     )  # fmt: skip
-    mass_range: tuple[float, float] = _f((1.0, 4.0), "traced", doc="kg")
+    mass_range: tuple[float, float] = _f((_PAR.mass_low, _PAR.mass_high), "traced", doc="kg")
     # The law's constants. thesis_code reads them in the code's units: positions in cm, so K
     # and K_a are per cm (x 100 for N/m) while D = xi K and D_a = xi K_a act on m/s.
     k_range: tuple[float, float] = _f(
-        (-1200.0, 1200.0), "traced", -1e5, 1e5, contract=True,
+        (_LAW.k_low, _LAW.k_high), "traced", -1e5, 1e5, contract=True,
         doc="K at action -1, +1 of vic and pd: N/m; thesis_code: per cm and symmetric, K = k a "
         "(code: +-12 lift, +-6 approach, +-60 pd lift)",
     )  # fmt: skip
     k_fixed: float = _f(
-        480.0, "traced", -1e5, 1e5, contract=True, doc="fixed's K: N/m; thesis_code per cm (4.8)"
+        _LAW.k_fixed,
+        "traced",
+        -1e5,
+        1e5,
+        contract=True,
+        doc="fixed's K: N/m; thesis_code per cm (4.8)",
     )
     k_rot: float = _f(
-        50.0, "traced", 0.0, 1e4, doc="rotational K (never reaches thesis_code's p_c)"
+        _LAW.k_rot, "traced", 0.0, 1e4, doc="rotational K (never reaches thesis_code's p_c)"
     )
-    xi: float = _f(10.0, "traced", 0.0, 100.0, doc="D = xi K, D_ad = xi K_ad (the code's eps)")
-    m_d: float = _f(3.0, "traced", 0.0, 1e3, lo_open=True, doc="admittance inertia M_d")
-    k_ad: float = _f(1.0, "traced", 0.0, 1e5, doc="admittance K_ad: N/m; thesis_code per cm (K_a)")
+    xi: float = _f(_LAW.xi, "traced", 0.0, 100.0, doc="D = xi K, D_ad = xi K_ad (the code's eps)")
+    m_d: float = _f(_LAW.m_d, "traced", 0.0, 1e3, lo_open=True, doc="admittance inertia M_d")
+    k_ad: float = _f(
+        _LAW.k_ad, "traced", 0.0, 1e5, doc="admittance K_ad: N/m; thesis_code per cm (K_a)"
+    )
     k_ad_sign: str = _f(
         "as_written", "traced", choices=K_AD_SIGNS,
         doc="thesis_code's K_a term: the listings' per-phase sign, or restoring in both",
     )  # fmt: skip
-    d_max: float = _f(0.2, "traced", 0.0, 1.0, lo_open=True, doc="m, per-axis step clip")
+    d_max: float = _f(_LAW.d_max, "traced", 0.0, 1.0, lo_open=True, doc="m, per-axis step clip")
     payload_comp: float = _f(
-        0.0, "traced", 0.0, 2.0,
+        _PAR.payload_comp, "traced", 0.0, 2.0,
         doc="fraction of the held cube's weight the servos feed forward (1: the true mass)",
     )  # fmt: skip
-    success_dist: float = _f(0.035, "traced", 0.0, 0.5, doc="m; thesis 0.035 lift, 0.025")
-    axis_tol: float = _f(0.01, "traced", 0.0, 0.5, doc="m; thesis 0.01 lift, 0.005 approach")
-    drop_dist: float = _f(0.03, "traced", 0.0, 0.5, lo_open=True)
-    end_on_success: bool = _f(True, "traced", doc="thesis: the first arrival ends the episode")
-    hold_steps: int = _f(5, "traced", 1, 10_000, doc="held: within success_dist this long")
+    success_dist: float = _f(
+        _PAR.success_dist, "traced", 0.0, 0.5, doc="m; thesis 0.035 lift, 0.025"
+    )
+    axis_tol: float = _f(
+        _PAR.axis_tol, "traced", 0.0, 0.5, doc="m; thesis 0.01 lift, 0.005 approach"
+    )
+    drop_dist: float = _f(_PAR.drop_dist, "traced", 0.0, 0.5, lo_open=True)
+    end_on_success: bool = _f(
+        _PAR.end_on_success, "traced", doc="thesis: the first arrival ends the episode"
+    )
+    hold_steps: int = _f(
+        _PAR.hold_steps, "traced", 1, 10_000, doc="held: within success_dist this long"
+    )
     task: str = _f(
-        "thesis", "static", choices=vic_env.TASKS,
+        _ENV.task, "static", choices=vic_env.TASKS,
         doc="thesis: the thesis's reward and success; precision: the precision lift (held "
         "within success_dist to the end, a bonus per step held, a cost per kN/m of stiffness)",
     )  # fmt: skip
-    hold_bonus: float = _f(10.0, "traced", 0.0, 1e6, doc="precision: reward per step held")
+    hold_bonus: float = _f(
+        _PAR.hold_bonus, "traced", 0.0, 1e6, doc="precision: reward per step held"
+    )
     engine: str = _f(
-        "mjx", "static", choices=vic_env.ENGINES,
+        _ENV.engine, "static", choices=vic_env.ENGINES,
         doc="the physics engine: mjx (MJX, in the jitted program; the GPU engine) or mujoco "
         "(C MuJoCo on this machine's CPU threads, called from the jitted program)",
     )  # fmt: skip
     stiffness_cost: float = _f(
-        1.0, "traced", 0.0, 1e6, doc="precision: cost per step per kN/m of mean translational K"
+        _PAR.stiffness_cost,
+        "traced",
+        0.0,
+        1e6,
+        doc="precision: cost per step per kN/m of mean translational K",
     )
 
 
