@@ -14,7 +14,7 @@ import pytest
 from fakes import FakeEnv
 
 from vicjax import env as E
-from vicjax import runner
+from vicjax import runner, stats
 from vicjax.td3 import TD3Config, TD3Hparams
 from vicjax.trainer import Hyper, TrainSpec, make_trainer
 
@@ -176,7 +176,7 @@ def test_learning_gain_is_the_paired_difference_with_its_interval(trained):
         assert lo == pytest.approx(0.0) and hi == pytest.approx(0.0)
     assert b["learned"]["success"] == b["random"]["success"] == b["best_constant"]["success"]
     a = np.array([1.0, 0.0, 1.0, 1.0])
-    g = runner._paired_gain(a, np.array([0.0, 0.0, 1.0, 0.0]))
+    g = stats.paired_gain(a, np.array([0.0, 0.0, 1.0, 0.0]))
     d = np.array([1.0, 0.0, 0.0, 1.0])
     half = 1.96 * d.std(ddof=1) / 2.0
     assert g["mean"] == pytest.approx(0.5) and g["ci95"] == pytest.approx([0.5 - half, 0.5 + half])

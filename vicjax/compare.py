@@ -36,24 +36,21 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vicjax import distributed, runner, search
+from vicjax import distributed, runner, search, stats
 from vicjax import dynamics as dyn
 from vicjax.env import UR5Env
 from vicjax.runner import Programs
+from vicjax.stats import paired_gain
 from vicjax.trainer import BIN_NAMES, MASS_BINS, Hyper, Policy, mass_bins
 
 ORACLE_BIN_KG = 0.25
 
 
-def _slot(tree, i):
-    return jax.tree.map(lambda x: x[i], tree)
-
-
 def check_shared_env(hyper: Hyper, members: int) -> None:
     """Every member's environment parameters equal member 0's, the controller apart."""
-    ref = _slot(hyper.env, 0)._replace(controller=0)
+    ref = runner.member(hyper.env, 0)._replace(controller=0)
     for i in range(1, members):
-        env = _slot(hyper.env, i)._replace(controller=0)
+        env = runner.member(hyper.env, i)._replace(controller=0)
         paths = jax.tree_util.tree_flatten_with_path(env)[0]
         for (path, a), b in zip(paths, jax.tree.leaves(ref), strict=True):
             if not np.array_equal(np.asarray(a), np.asarray(b)):
@@ -80,23 +77,6 @@ def _rounds(progs: Programs, actor, hyper: Hyper, key, n: int, pol: Policy):
     return end, k, np.concatenate([np.asarray(ev.live) for ev in evs], axis=2)
 
 
-def _outcome(end) -> dict[str, np.ndarray]:
-    return {
-        "reward": np.asarray(end.episode_return, np.float64),
-        "held": np.asarray(end.held, np.float64),
-        "success": np.asarray(end.success, np.float64),
-    }
-
-
-def paired_gain(a: np.ndarray, b: np.ndarray, mask=None) -> dict:
-    """Mean of a - b over the paired episodes (where mask), with its 95% CI."""
-    d = a - b if mask is None else (a - b)[mask]
-    n = d.size
-    mean = float(d.mean()) if n else float("nan")
-    half = 1.96 * float(d.std(ddof=1)) / math.sqrt(n) if n > 1 else float("nan")
-    return {"mean": mean, "ci95": [mean - half, mean + half], "episodes": int(n)}
-
-
 def compare(progs: Programs, actor, hyper: Hyper, key, n: int, levels: int) -> dict:
     """Every policy of the module docstring on the episodes of `key` (one PRNG key, shared by
     every member slot of the member-vmapped `progs`). JSON-ready dict; arrays are per member
@@ -115,7 +95,7 @@ def compare(progs: Programs, actor, hyper: Hyper, key, n: int, levels: int) -> d
     learned_end, learned_k, live = _rounds(
         progs, actor, hyper, shared, n, pols(Policy.LEARNED, np.zeros((m, act_dim)))
     )
-    learned = _outcome(learned_end)
+    learned = stats.outcomes(learned_end)
     mass = np.asarray(learned_end.mass[0], np.float64)  # the same episodes in every slot
 
     # the rest run under member 0's environment with a per-slot controller
@@ -135,7 +115,7 @@ def compare(progs: Programs, actor, hyper: Hyper, key, n: int, levels: int) -> d
             np.asarray(np.stack([j[2] for j in batch]), np.float32),
         )
         end, _, _ = _rounds(progs, actor, h, shared, n, pol)
-        out = _outcome(end)
+        out = stats.outcomes(end)
         results += [{k: v[i] for k, v in out.items()} for i in range(m)]
     grid = {k: np.stack([r[k] for r in results[: len(actions)]]) for k in learned}  # (A, E)
     fixed_out, random_out = results[len(actions)], results[len(actions) + 1]
@@ -303,10 +283,10 @@ def stiffness_to_action(k, k_low, k_high):
 
 
 def outcomes(evs, n: int | None = None) -> dict[str, np.ndarray]:
-    """Per-episode outcomes (`_outcome` and the mass) of one run's evaluation rounds
+    """Per-episode outcomes (`stats.outcomes` and the mass) of one run's evaluation rounds
     (`runner.rounds`, `runner.policy_rounds`), concatenated, the first `n` kept."""
     end = jax.tree.map(lambda *xs: np.concatenate(xs), *[ev.end for ev in evs])
-    out = {**_outcome(end), "mass": np.asarray(end.mass, np.float64)}
+    out = {**stats.outcomes(end), "mass": np.asarray(end.mass, np.float64)}
     return {k: v[:n] for k, v in out.items()}
 
 

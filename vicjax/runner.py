@@ -27,7 +27,7 @@ import numpy as np
 
 from vicjax import checkpoint as ckpt
 from vicjax import config as vcfg
-from vicjax import distributed, parallel
+from vicjax import distributed, parallel, stats
 from vicjax.env.engines import engine_class
 from vicjax.env.tasks import task_class
 from vicjax.td3 import td3_init
@@ -403,25 +403,6 @@ def evaluate(progs: Programs, actor, hyper: Hyper, key, n: int) -> EpisodeSums:
     return episodes(progs, actor, hyper, key, n)[0]
 
 
-def _outcomes(end) -> dict[str, np.ndarray]:
-    """Per-episode success, held and return (episodes along the last axis)."""
-    return {
-        "success": np.asarray(end.success, np.float64),
-        "held": np.asarray(end.held, np.float64),
-        "reward": np.asarray(end.episode_return, np.float64),
-    }
-
-
-def _paired_gain(a: np.ndarray, b: np.ndarray) -> dict:
-    """Mean of a - b over paired episodes (same masses, starts and goals) with its 95%
-    confidence interval (normal approximation of the paired difference's mean)."""
-    d = a - b
-    n = d.shape[-1]
-    mean = d.mean(-1)
-    half = 1.96 * d.std(-1, ddof=1) / np.sqrt(n) if n > 1 else np.full_like(mean, np.nan)
-    return {"mean": mean.tolist(), "ci95": [(mean - half).tolist(), (mean + half).tolist()]}
-
-
 def baselines(progs: Programs, actor, hyper: Hyper, key, n: int, grid: int) -> dict:
     """The learned policy against the baselines on the same episodes: uniform random actions,
     the exploring policy (the actor with the training's noise) and the best constant action
@@ -432,19 +413,19 @@ def baselines(progs: Programs, actor, hyper: Hyper, key, n: int, grid: int) -> d
     episode, mean with a 95% CI, for success, held and reward. For a sweep every value is a
     list over members."""
     members = key.shape[0] if progs.members else None
-    learned = _outcomes(episodes(progs, actor, hyper, key, n)[1])
-    rnd = _outcomes(episodes(progs, actor, hyper, key, n, policy(progs, 2, None, members))[1])
+    learned = stats.outcomes(episodes(progs, actor, hyper, key, n)[1])
+    rnd = stats.outcomes(episodes(progs, actor, hyper, key, n, policy(progs, 2, None, members))[1])
     # the behaviour policy the training collected with: a greedy policy that does worse than
     # it has a reason to find (issue 14's approach: greedy 0.33 against exploring 0.98)
     explore = episodes(progs, actor, hyper, key, n, policy(progs, Policy.EXPLORE, None, members))
-    exploring = _outcomes(explore[1])
+    exploring = stats.outcomes(explore[1])
     values = np.linspace(-1.0, 1.0, grid)
     # the task's own metric first: the precision lift is judged by its return (which pays for
     # holding and for stiffness), the thesis's tasks by success, then held, then return
     order = task_class(progs.spec.env.phase, progs.spec.env.task).judged_by
     best, best_score, best_action = None, None, None
     for a in itertools.product(values, repeat=progs.spec.td3.act_dim):
-        out = _outcomes(episodes(progs, actor, hyper, key, n, policy(progs, 1, a, members))[1])
+        out = stats.outcomes(episodes(progs, actor, hyper, key, n, policy(progs, 1, a, members))[1])
         score = np.stack([out[k].mean(-1) for k in order])
         if best is None:
             best, best_score = out, score
@@ -471,9 +452,9 @@ def baselines(progs: Programs, actor, hyper: Hyper, key, n: int, grid: int) -> d
             "stiffness_n_per_m": k_best.tolist(),
             "grid_per_axis": grid,
         },
-        "learning_gain": {k: _paired_gain(learned[k], best[k]) for k in learned},
+        "learning_gain": {k: stats.paired_gain(learned[k], best[k]) for k in learned},
         "exploring": rates(exploring),
-        "greedy_minus_exploring": {k: _paired_gain(learned[k], exploring[k]) for k in learned},
+        "greedy_minus_exploring": {k: stats.paired_gain(learned[k], exploring[k]) for k in learned},
     }
 
 
@@ -484,7 +465,7 @@ def _episode_table(end) -> dict[str, np.ndarray]:
     """Per-episode values of SIDE_BY_SIDE and the mass (one evaluation, episodes on axis 0)."""
     dist = np.asarray(end.dist, np.float64)
     return {
-        **_outcomes(end),
+        **stats.outcomes(end),
         "final_distance_m": np.linalg.norm(dist, axis=-1),
         "dist_x": dist[..., 0],
         "dist_y": dist[..., 1],
@@ -513,7 +494,7 @@ def side_by_side(ends: dict) -> dict:
         return {k: float(r[k][sel].mean()) for k in SIDE_BY_SIDE}
 
     def diffs(r, ref, sel):
-        return {k: _paired_gain(r[k][sel], ref[k][sel]) for k in SIDE_BY_SIDE}
+        return {k: stats.paired_gain(r[k][sel], ref[k][sel]) for k in SIDE_BY_SIDE}
 
     every = np.ones(mass.shape, bool)
     out = {"episodes": int(mass.shape[0]), "reference": names[0], "settings": {}}
