@@ -284,3 +284,17 @@ def test_jits_once_and_vmap_equals_loop(name, fn, args):
 def test_unknown_controller_refused():
     with pytest.raises(ValueError, match="controller must be one of"):
         dyn.impedance("pid", jnp.zeros(3), P)
+
+
+def test_stiffness_to_action_inverts_action_to_stiffness():
+    """The searched baselines work in N/m and act through actions: the inverse map must give
+    back the action (and the ends of the range its ends). Catches the inverse without its
+    factor 2 or with the range's ends swapped (a searched K acted as another K)."""
+    a = np.linspace(-1.0, 1.0, 21)
+    for lo, hi in ((0.0, 1800.0), (-1200.0, 1200.0), (-12.0, 12.0)):
+        k = np.asarray(dyn.action_to_stiffness(a, lo, hi), np.float64)
+        np.testing.assert_allclose(dyn.stiffness_to_action(k, lo, hi), a, atol=1e-6)
+        assert (
+            dyn.stiffness_to_action(lo, lo, hi) == -1.0
+            and dyn.stiffness_to_action(hi, lo, hi) == 1.0
+        )

@@ -277,11 +277,6 @@ SEARCH_STEP = 1000.0
 SEARCH_MIN_STEP = 50.0
 
 
-def stiffness_to_action(k, k_low, k_high):
-    """The inverse of `dynamics.action_to_stiffness`: the action whose stiffness is k."""
-    return 2.0 * (np.asarray(k, np.float64) - k_low) / (k_high - k_low) - 1.0
-
-
 def outcomes(evs, n: int | None = None) -> dict[str, np.ndarray]:
     """Per-episode outcomes (`stats.outcomes` and the mass) of one run's evaluation rounds
     (`runner.rounds`, `runner.policy_rounds`), concatenated, the first `n` kept."""
@@ -314,7 +309,9 @@ class Episodes:
 
     def _actions(self, k):
         law = self.hyper.env.law
-        return stiffness_to_action(k, float(law.k_low), float(law.k_high))
+        return dyn.stiffness_to_action(
+            np.asarray(k, np.float64), float(law.k_low), float(law.k_high)
+        )
 
     def outcomes(self, schedule_k) -> dict[str, np.ndarray]:
         """Per-episode outcomes of the (S, 3) stiffness schedule (N/m) under the `vic` law."""

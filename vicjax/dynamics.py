@@ -76,6 +76,11 @@ def action_to_stiffness(action, k_low, k_high):
     return k_low + 0.5 * (a + 1.0) * (k_high - k_low)
 
 
+def stiffness_to_action(k, k_low, k_high):
+    """The inverse of `action_to_stiffness` (unclipped): the action whose stiffness is k."""
+    return 2.0 * (k - k_low) / (k_high - k_low) - 1.0
+
+
 def _by_controller(controller, vic, fixed, pd):
     """The value for `controller`: chosen in Python for a name, by `where` for a traced index
     (all three branches are cheap array expressions, so computing them all costs nothing)."""
