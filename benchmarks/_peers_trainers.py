@@ -8,7 +8,7 @@ params)` whenever its own loop lets it look (vicjax and rejax between jitted chu
 SBX at every vector step, Brax at the end of each of its epochs) and stops at the first look
 past the budget. `act(params, obs) -> action` is the trained policy's deterministic action as
 a pure JAX function of its parameters (SB3's PyTorch actor rewritten as the same MLP), so
-`vicjax.runner.policy_rounds` judges every trainer's snapshots on the same episodes.
+`vicjax.rollouts.policy_rounds` judges every trainer's snapshots on the same episodes.
 
 Settings per trainer: "defaults", the library's documented defaults (one environment where
 that is its default, its own networks and discount), and "suited", one setting suited to this
@@ -28,7 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from vicjax import config as vcfg
-from vicjax import runner
+from vicjax import programs, rollouts, runner
 from vicjax.td3 import td3_act
 
 GAMMA = 0.95  # vicjax's discount for the precision lift (its kept config)
@@ -71,10 +71,10 @@ def vicjax_td3(setting: str, seed: int, clock, engine: str = "mujoco") -> Traine
     cfg = vcfg.load(VICJAX[setting], sets)
     spec, hyper = cfg.spec(), cfg.hyper()
     k_init, _ = runner.run_keys(seed)
-    progs = runner.programs(spec).compile(k_init, hyper)
+    progs = programs.for_run(spec).compile(k_init, hyper)
     ts = progs.init(k_init, hyper)
     last = 0.0
-    for c in runner.chunks(progs, ts, hyper, 0, 1 << 30):
+    for c in rollouts.chunks(progs, ts, hyper, 0, 1 << 30):
         ts = c.state
         steps = int(c.state.iteration) * spec.num_envs
         if not clock.snap(steps, ts.td3.actor):

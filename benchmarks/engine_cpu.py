@@ -42,7 +42,7 @@ import numpy as np
 from _report import best_time, random_steps, write_json
 
 from vicjax import config as vcfg
-from vicjax import runner
+from vicjax import programs, rollouts, runner
 from vicjax.env import UR5Env
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -146,11 +146,11 @@ def measure_training(name: str, chunks: int) -> dict:
     spec, hyper = cfg.spec(), cfg.hyper()
     k_init, _ = runner.run_keys(0)
     t0 = time.perf_counter()
-    progs = runner.programs(spec).compile(k_init, hyper)
+    progs = programs.for_run(spec).compile(k_init, hyper)
     compile_s = time.perf_counter() - t0
     ts = progs.init(k_init, hyper)
     seconds = []
-    for c in runner.chunks(progs, ts, hyper, 0, chunks + 1):
+    for c in rollouts.chunks(progs, ts, hyper, 0, chunks + 1):
         seconds.append(c.seconds)
     best = min(seconds[1:])  # the first chunk holds the warm-up iteration
     substeps = spec.env.substeps + spec.env.settle_substeps

@@ -33,7 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from vicjax import checkpoint as ckpt
-from vicjax import runner
+from vicjax import programs, rollouts, runner
 from vicjax.nn import mlp_apply
 from vicjax.td3 import q_value
 from vicjax.trainer import Policy
@@ -90,7 +90,7 @@ def policy_outcomes(progs, actor, hyper, key, n: int, k_range=None) -> dict:
     policy without its replay buffer shows of a saturated actor)."""
     ends, at_bounds = {}, {}
     for name, kind in (("greedy", Policy.LEARNED), ("exploring", Policy.EXPLORE)):
-        evs = runner.rounds(progs, actor, hyper, key, n, runner.policy(progs, kind))
+        evs = rollouts.rounds(progs, actor, hyper, key, n, rollouts.policy(progs, kind))
         ends[name] = jax.tree.map(lambda *xs: np.concatenate(xs), *[ev.end for ev in evs])
         if k_range is not None:
             live = np.concatenate([np.asarray(ev.live) for ev in evs], axis=1)  # (T, B)
@@ -127,7 +127,7 @@ def main(argv=None) -> int:
     except ckpt.CheckpointError:  # a saved policy alone (a sweep's member): no replay, no critic
         run = runner.restore(args.run_dir)
     cfg, ts = run.config, run.state
-    progs = runner.programs(cfg.spec(), cfg.train.devices)
+    progs = programs.for_run(cfg.spec(), cfg.train.devices)
     _, k_eval = runner.run_keys(cfg.train.seed)
     n = args.episodes or cfg.train.eval_episodes
     res = {"run": str(args.run_dir), "iteration": int(run.meta["iteration"])}

@@ -29,7 +29,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from vicjax import runner
+from vicjax import programs, runner
 from vicjax.dynamics import GRAVITY
 from vicjax.env import UR5Env
 from vicjax.td3 import td3_act
@@ -40,7 +40,7 @@ def rollout(run, n: int):
     """(obs (T, B, D) before each action, actions' K (T, B, 3) in N/m, live (T, B), mass (B,),
     goal (B, 3)) of the greedy policy on the run's evaluation episodes."""
     cfg = run.config
-    progs = runner.programs(cfg.spec(), cfg.train.devices)
+    progs = programs.for_run(cfg.spec(), cfg.train.devices)
     env, hyper = progs.trainer.env, cfg.hyper()
     _, k_eval = runner.run_keys(cfg.train.seed)
     p = hyper.env

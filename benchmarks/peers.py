@@ -51,7 +51,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
-from vicjax import compare, runner  # noqa: E402
+from vicjax import compare, programs, rollouts, runner  # noqa: E402
 from vicjax import config as vcfg  # noqa: E402
 from vicjax.td3 import td3_init  # noqa: E402
 from vicjax.trainer import Policy  # noqa: E402
@@ -124,7 +124,7 @@ def judge_keys():
 
 def _programs(num_envs: int, engine: str = "mujoco"):
     cfg = task_config(num_envs, engine)
-    return runner.programs(cfg.spec()), cfg.hyper()
+    return programs.for_run(cfg.spec()), cfg.hyper()
 
 
 def _vicjax_rounds(progs, hyper, key, n, kind, action=None, controller=None):
@@ -134,8 +134,8 @@ def _vicjax_rounds(progs, hyper, key, n, kind, action=None, controller=None):
         from vicjax import dynamics as dyn
 
         hyper = hyper._replace(env=hyper.env._replace(controller=dyn.CONTROLLERS.index(controller)))
-    pol = runner.policy(progs, kind, action)
-    return compare.outcomes(runner.rounds(progs, actor, hyper, key, n, pol))
+    pol = rollouts.policy(progs, kind, action)
+    return compare.outcomes(rollouts.rounds(progs, actor, hyper, key, n, pol))
 
 
 def baselines(engine: str = "mujoco") -> dict:
@@ -211,13 +211,13 @@ def judge_run(trained, clock, out: Path = OUT, engine: str = "mujoco") -> dict:
     progs, hyper = _programs(n_curve, engine)
     curve = []
     for s in clock.snapshots:
-        rounds = runner.policy_rounds(progs, trained.act, s["params"], hyper, curve_key, n_curve)
+        rounds = rollouts.policy_rounds(progs, trained.act, s["params"], hyper, curve_key, n_curve)
         o = compare.outcomes(rounds)
         means = {k: float(o[k].mean()) for k in ("reward", "held", "success")}
         curve.append({"wall_s": s["wall_s"], "env_steps": s["env_steps"], **means})
     progs, hyper = _programs(JUDGE_EPISODES, engine)
     final = clock.snapshots[-1]
-    rounds = runner.policy_rounds(
+    rounds = rollouts.policy_rounds(
         progs, trained.act, final["params"], hyper, judge_key, JUDGE_EPISODES
     )
     own = compare.outcomes(rounds)

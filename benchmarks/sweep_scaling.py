@@ -6,11 +6,11 @@ most 8x one member).
         [--set section.key=value ...] [--out results/bench/sweep_scaling.json]
 
 Each size is one jitted training program that vmaps that many members (seeds 0..M-1, their
-keys and `Hyper` stacked) as `vicjax.sweep` runs them: `runner.Programs(trainer,
+keys and `Hyper` stacked) as `vicjax.sweep` runs them: `programs.Programs(trainer,
 members=True)` over the config with a small per-member batch (training length, envs per member
 and updates per iteration from the flags; `--set` overrides apply first). All programs compile
 ahead of time first (`Programs.compile`), side by side in threads; then each size trains alone
-through `runner.chunks` and ends with `runner.evaluate` of every member, timed from its init
+through `rollouts.chunks` and ends with `rollouts.evaluate` of every member, timed from its init
 to its evaluation's end (compile excluded, reported apart). Prints a table and writes JSON.
 """
 
@@ -27,7 +27,7 @@ import jax.numpy as jnp
 from _report import write_json
 
 from vicjax import config as vcfg
-from vicjax import runner
+from vicjax import programs, rollouts, runner
 from vicjax.trainer import Hyper, make_trainer
 
 
@@ -36,7 +36,7 @@ class Size:
     """One sweep size: its vmapped programs and the members' stacked keys and Hyper."""
 
     members: int
-    progs: runner.Programs
+    progs: programs.Programs
     hyper: Hyper
     keys: jax.Array
     eval_keys: jax.Array
@@ -51,20 +51,20 @@ def make_size(cfg: vcfg.Config, m: int) -> Size:
     keys = [runner.run_keys(c.train.seed) for c in members]
     return Size(
         members=m,
-        progs=runner.Programs(make_trainer(cfg.spec()), members=True),
+        progs=programs.Programs(make_trainer(cfg.spec()), members=True),
         hyper=_stack([c.hyper() for c in members]),
         keys=jnp.stack([k for k, _ in keys]),
         eval_keys=jnp.stack([k for _, k in keys]),
     )
 
 
-def train_and_eval(s: Size, progs: runner.Programs, cfg: vcfg.Config) -> dict:
-    total = runner.n_chunks(progs.spec, cfg.train.iterations)
+def train_and_eval(s: Size, progs: programs.Programs, cfg: vcfg.Config) -> dict:
+    total = rollouts.n_chunks(progs.spec, cfg.train.iterations)
     ts = progs.init(s.keys, s.hyper)
     last = None
-    for c in runner.chunks(progs, ts, s.hyper, 0, total):
+    for c in rollouts.chunks(progs, ts, s.hyper, 0, total):
         ts, last = c.state, c.stats
-    sums = runner.evaluate(progs, ts.td3.actor, s.hyper, s.eval_keys, cfg.train.eval_episodes)
+    sums = rollouts.evaluate(progs, ts.td3.actor, s.hyper, s.eval_keys, cfg.train.eval_episodes)
     train = [runner.summarise(runner.member(last, i))["success_rate"] for i in range(s.members)]
     evals = [runner.summarise(runner.member(sums, i))["success_rate"] for i in range(s.members)]
     return {"mean_success": _nanmean(train), "mean_eval_success": _nanmean(evals)}

@@ -6,11 +6,11 @@ compilation.
         [--target 0.95] [--metric held|success] [--max-iterations 400] [--chunk 10]
         [--set section.key=value ...] [--cache DIR] [--out results/bench/time_to_success.json]
 
-One set of training programs (`vicjax.runner.programs`, the ones `vicjax.train` runs) serves
+One set of training programs (`vicjax.programs.for_run`, the ones `vicjax.train` runs) serves
 every seed: seeds differ only in their keys, so it is compiled once, ahead of time
 (`Programs.compile`: init, chunk and evaluate), and the compile time is measured apart. Each
-seed then runs `runner.chunks`; after every chunk the greedy policy is evaluated with
-`runner.evaluate` on `num_envs` fresh episodes (one per environment). Evaluation time is kept
+seed then runs `rollouts.chunks`; after every chunk the greedy policy is evaluated with
+`rollouts.evaluate` on `num_envs` fresh episodes (one per environment). Evaluation time is kept
 off the training clock and reported apart. Per seed, the time excluding compile is its init
 plus its chunks up to the first evaluation at or above the target; including compile adds the
 compile time, as a fresh process would pay it for that seed alone. `--cache DIR` turns on
@@ -30,7 +30,7 @@ import jax
 from _report import write_json
 
 from vicjax import config as vcfg
-from vicjax import runner
+from vicjax import programs, rollouts, runner
 
 
 def enable_cache(path: str) -> int:
@@ -52,11 +52,11 @@ def run_seed(
     init_s = time.perf_counter() - t0
     chunk_s, evals, eval_s = [], [], 0.0
     reached = None
-    for c in runner.chunks(progs, ts, hyper, 0, max_chunks):
+    for c in rollouts.chunks(progs, ts, hyper, 0, max_chunks):
         chunk_s.append(c.seconds)
         t1 = time.perf_counter()
         key = jax.random.fold_in(k_eval, c.index)
-        sums = runner.evaluate(progs, c.state.td3.actor, hyper, key, spec.num_envs)
+        sums = rollouts.evaluate(progs, c.state.td3.actor, hyper, key, spec.num_envs)
         ev = runner.eval_report(sums, cfg.env)
         eval_s += time.perf_counter() - t1
         evals.append(
@@ -105,11 +105,11 @@ def main(argv=None):
     cfg = vcfg.load(args.config, [f"train.chunk={args.chunk}", *args.set])
     spec, hyper = cfg.spec(), cfg.hyper()
     k_init, _ = runner.run_keys(args.seeds[0])  # any seed: the keys' shapes are all it reads
-    progs = runner.programs(spec).compile(k_init, hyper)
+    progs = programs.for_run(spec).compile(k_init, hyper)
     compile_s = progs.compile_s
     cached = f", cache {args.cache} held {cache_before} entries" if args.cache else ""
     print(f"compiled init, chunk and evaluate in {compile_s:.1f} s{cached}", flush=True)
-    max_chunks = runner.n_chunks(spec, args.max_iterations)
+    max_chunks = rollouts.n_chunks(spec, args.max_iterations)
     runs = [
         run_seed(progs, cfg, hyper, s, args.target, max_chunks, args.metric) for s in args.seeds
     ]

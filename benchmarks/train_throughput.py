@@ -6,9 +6,9 @@ together), at the config's batch size and larger, in one run on one device.
         [--envs 4096 16384] [--chunk 5] [--repeats 3] [--set section.key=value ...]
         [--out results/bench/train_throughput.json]
 
-Train: the training programs of `vicjax.runner.programs` (the ones `vicjax.train` runs),
+Train: the training programs of `vicjax.programs.for_run` (the ones `vicjax.train` runs),
 compiled ahead of time (`Programs.compile`, so compile time is reported apart: init, chunk and
-evaluate together); `runner.chunks` runs the chunks that cover the warm-up iterations (and the
+evaluate together); `rollouts.chunks` runs the chunks that cover the warm-up iterations (and the
 first replay batch), then `--repeats` timed chunks in which every iteration does its TD3
 updates; the best of them counts. Raw: `jax.vmap(mjx.step)` of the same scene at the same
 batch, scanned over as many physics steps as one training chunk makes, from the training
@@ -30,7 +30,7 @@ import jax
 from _report import write_json
 
 from vicjax import config as vcfg
-from vicjax import runner
+from vicjax import programs, rollouts, runner
 from vicjax._mjx import mjx
 
 
@@ -59,7 +59,7 @@ def peak_bytes():
 def measure(cfg: vcfg.Config, repeats: int) -> dict:
     spec, hyper = cfg.spec(), cfg.hyper()
     k_init, _ = runner.run_keys(cfg.train.seed)
-    progs = runner.programs(spec).compile(k_init, hyper)
+    progs = programs.for_run(spec).compile(k_init, hyper)
     env = progs.trainer.env
     n, substeps = spec.num_envs, env.cfg.substeps
     steps = spec.chunk * substeps
@@ -82,7 +82,7 @@ def measure(cfg: vcfg.Config, repeats: int) -> dict:
 
     warm = warm_chunks(spec)
     best, updates = float("inf"), []
-    for c in runner.chunks(progs, ts, hyper, 0, warm + repeats):
+    for c in rollouts.chunks(progs, ts, hyper, 0, warm + repeats):
         if c.index >= warm:
             best = min(best, c.seconds)
             updates.append(float(c.stats.learner.updates))

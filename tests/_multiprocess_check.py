@@ -32,7 +32,7 @@ jax.config.update("jax_num_cpu_devices", 4 // count)
 from fakes import FakeEnv  # noqa: E402
 
 from vicjax import config as vcfg  # noqa: E402
-from vicjax import distributed, parallel, runner, sweep  # noqa: E402
+from vicjax import distributed, parallel, programs, rollouts, runner, sweep  # noqa: E402
 from vicjax.trainer import make_trainer  # noqa: E402
 
 args = argparse.Namespace(coordinator=None, num_processes=None, process_id=None, cluster=None)
@@ -80,16 +80,16 @@ if kind == "mjx":
 # ---- one run: eight environments over the four devices, the learner replicated ------------
 run_cfg = vcfg.load(smoke, ["train.devices=0", MJX])
 spec = run_cfg.spec()
-mesh = runner.device_mesh(spec, 0)
+mesh = programs.device_mesh(spec, 0)
 split = parallel.leading(mesh)
-progs = runner.Programs(
+progs = programs.Programs(
     make_trainer(spec, env=FakeEnv(spec.env), batch_sharding=split), sharding=split
 )
 ts = progs.place(progs.init(runner.run_keys(0)[0], run_cfg.hyper()))
-for c in runner.chunks(progs, ts, run_cfg.hyper(), 0, 2):
+for c in rollouts.chunks(progs, ts, run_cfg.hyper(), 0, 2):
     ts = c.state
 run_stats = runner.summarise(c.stats)
-evaluation = runner.summarise(runner.evaluate(progs, ts.td3.actor, run_cfg.hyper(), ts.key, 16))
+evaluation = runner.summarise(rollouts.evaluate(progs, ts.td3.actor, run_cfg.hyper(), ts.key, 16))
 run_stats.update({f"eval_{k}": v for k, v in evaluation.items()})
 critic = distributed.host(ts.td3.critic1)
 

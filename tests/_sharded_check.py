@@ -13,7 +13,7 @@ import numpy as np
 from fakes import FakeEnv
 
 from vicjax import config as vcfg
-from vicjax import parallel, runner, sweep
+from vicjax import parallel, programs, runner, sweep
 from vicjax.trainer import make_trainer
 
 SMOKE_SWEEP = sys.argv[1]
@@ -36,13 +36,13 @@ def n_devices(x):
 
 def train_state(devices, seed=0):
     """One chunk of the plain training run's programs and keys, on `devices` devices (the
-    mesh `runner.programs` makes for train.devices, with the fake environment)."""
+    mesh `programs.for_run` makes for train.devices, with the fake environment)."""
     cfg = vcfg.load(SMOKE_SWEEP, [f"train.devices={devices}", f"train.seed={seed}", MJX])
     spec = cfg.spec()
-    m = runner.device_mesh(spec, devices)
+    m = programs.device_mesh(spec, devices)
     split = None if m is None else parallel.leading(m)
     trainer = make_trainer(spec, env=FakeEnv(spec.env), batch_sharding=split)
-    progs = runner.Programs(trainer, sharding=split)
+    progs = programs.Programs(trainer, sharding=split)
     ts = progs.place(progs.init(runner.run_keys(seed)[0], cfg.hyper()))
     return progs.chunk(ts, cfg.hyper())
 
@@ -74,7 +74,7 @@ np.testing.assert_array_equal(four.env.obs[:, :3], one.env.obs[:, :3])  # same t
 # ---- the C MuJoCo engine: one device per process (its host models are per process) ----------
 for devices in (0, 4):
     try:
-        runner.device_mesh(vcfg.load(SMOKE_SWEEP, [f"train.devices={devices}"]).spec(), devices)
+        programs.device_mesh(vcfg.load(SMOKE_SWEEP, [f"train.devices={devices}"]).spec(), devices)
     except vcfg.ConfigError as err:
         assert "one device per process" in str(err) and "train.devices" in str(err), err
     else:

@@ -137,12 +137,12 @@ def test_searched_baselines_choose_on_selection_and_judge_on_test_episodes():
     its start."""
     from fakes import TimedMassFakeEnv
 
-    from vicjax import runner
+    from vicjax import programs
     from vicjax.trainer import make_trainer
 
     cfg = vcfg.with_values(vcfg.load(SMOKE), {"env.num_envs": 256})
     spec = cfg.spec()
-    progs = runner.Programs(make_trainer(spec, env=TimedMassFakeEnv(spec.env)))
+    progs = programs.Programs(make_trainer(spec, env=TimedMassFakeEnv(spec.env)))
     hyper = cfg.hyper()
     sel_eps = compare.Episodes(progs, hyper, jax.random.PRNGKey(1), 512)  # (sample medians to
     test = compare.Episodes(progs, hyper, jax.random.PRNGKey(2), 512)  # ~20 N/m)

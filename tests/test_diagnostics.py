@@ -9,7 +9,7 @@ import pytest
 from fakes import MassFakeEnv
 
 from vicjax import env as E
-from vicjax import runner
+from vicjax import programs
 from vicjax.td3 import TD3Config, TD3Hparams
 from vicjax.trainer import Hyper, TrainSpec, make_trainer
 
@@ -26,7 +26,7 @@ def trained():
         warmup_steps=8,
         chunk=8,
     )
-    progs = runner.Programs(make_trainer(spec, env=MassFakeEnv(cfg)))
+    progs = programs.Programs(make_trainer(spec, env=MassFakeEnv(cfg)))
     hyper = Hyper(td3=TD3Hparams(explore_noise=0.5), env=E.EnvParams())
     ts = progs.init(jax.random.PRNGKey(0), hyper)
     ts, _ = progs.chunk(ts, hyper)

@@ -162,7 +162,7 @@ def test_one_call_for_a_sweeps_worlds_equals_a_call_per_member():
 def test_every_registered_engine_declares_the_contract():
     """Each name of `engines.ENGINES` loads a class that answers to that name, declares how
     many devices one process may give it and has the contract's methods; C MuJoCo's is one
-    (its host models are per process), and `runner.devices_for` reads that declaration rather
+    (its host models are per process), and `programs.devices_for` reads that declaration rather
     than the engine's name. Catches an engine registered under another's name, a class
     without the device rule, and the rule lost for C MuJoCo."""
     from vicjax.env import engines

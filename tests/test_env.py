@@ -246,10 +246,14 @@ def test_approach_phase_goal_is_the_cube():
         (dict(obs="pixels"), "env.obs"),
         (dict(goal="anywhere"), "env.goal"),
         (dict(control_dt=0.2005), "env.control_dt"),
+        (dict(task="place"), "env.task"),
+        (dict(phase="approach", task="precision"), "env.phase"),
+        (dict(engine="bullet"), "env.engine"),
     ],
 )
 def test_bad_config_names_the_field(kwargs, field):
-    """Catches an environment built from names it does not know (create checks them) or a
+    """Catches an environment built from names it does not know (create checks them: the
+    task and the engine by their registries), a task on a phase it has no start for, or a
     control period that is not whole physics steps."""
     with pytest.raises(ValueError, match=field.replace(".", r"\.")):
         E.UR5Env.create(E.EnvConfig(**kwargs))
@@ -312,12 +316,13 @@ def test_core_never_imports_flax_optax_brax():
     imports included) imports none of flax, optax or brax."""
     code = (
         "import sys, jax, jax.numpy as jnp\n"
-        "from vicjax import config, env as E, runner\n"
+        "from vicjax import config, env as E, programs, rollouts\n"
+        "from vicjax.trainer import Policy\n"
         "cfg = config.load('experiments/smoke.toml')\n"
-        "progs = runner.programs(cfg.spec())\n"
+        "progs = programs.for_run(cfg.spec())\n"
         "ts = jax.eval_shape(progs.init, jax.random.PRNGKey(0), cfg.hyper())\n"
         "jax.eval_shape(progs.chunk, ts, cfg.hyper())\n"
-        "pol = runner.policy(progs, runner.Policy.LEARNED)\n"
+        "pol = rollouts.policy(progs, Policy.LEARNED)\n"
         "jax.eval_shape(progs.evaluate, ts.td3.actor, jax.random.PRNGKey(0), cfg.hyper(), pol)\n"
         "bad = [m for m in ('flax', 'optax', 'brax') if m in sys.modules]\n"
         "assert not bad, bad\n"

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from vicjax import config as vcfg
-from vicjax import parallel, runner
+from vicjax import parallel, programs
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "experiments" / "smoke.toml"
@@ -43,10 +43,10 @@ def test_sharded_sweep_and_training_equal_unsharded():
 def test_device_requests_refused_naming_the_field():
     cfg = vcfg.load(SMOKE)
     with pytest.raises(vcfg.ConfigError, match="train.devices = 64"):
-        runner.device_mesh(cfg.spec(), 64)
+        programs.device_mesh(cfg.spec(), 64)
     with pytest.raises(vcfg.ConfigError, match=r"train\.devices must lie in"):
         vcfg.load(SMOKE, ["train.devices=-1"])
-    assert runner.device_mesh(cfg.spec(), 1) is None
+    assert programs.device_mesh(cfg.spec(), 1) is None
     assert parallel.padded(6, 4) == 8 and parallel.padded(8, 4) == 8
 
 

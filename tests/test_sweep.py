@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from vicjax import config as vcfg
-from vicjax import runner, sweep
+from vicjax import programs, runner, sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "experiments" / "smoke_sweep.toml"
@@ -78,7 +78,7 @@ def test_member_equals_single_run_and_seeds_differ():
     s_hyper = m.config.hyper()
     k_init = runner.run_keys(m.seed)[0]
     # the smoke run's own programs (same spec, compiled ahead of time once per process)
-    single = runner.programs(m.config.spec()).compile(k_init, s_hyper)
+    single = programs.for_run(m.config.spec()).compile(k_init, s_hyper)
     s = single.init(k_init, s_hyper)
     s, _ = single.chunk(s, s_hyper)  # one chunk: warm-up, then 16 updates of each member
     # XLA batches the vmapped matmuls into other kernels than the single run's, so float32
@@ -174,7 +174,7 @@ def test_sweep_baselines_per_member_on_the_fake_environment():
     members = sweep.expand(cfg)
     (g,) = [sweep.prepare(m, env=FakeEnv(cfg.spec().env)) for m in sweep.group(members)]
     rows, comparison, _ = sweep.run_group(g, log=lambda *a: None)
-    assert comparison is None  # the thesis's lift: runner.baselines, not the comparison
+    assert comparison is None  # the thesis's lift: judging.baselines, not the comparison
     assert len(rows) == len(members) == 4
     for r in rows:
         last = r[-1]

@@ -14,7 +14,7 @@ import pytest
 from fakes import FakeEnv
 
 from vicjax import env as E
-from vicjax import runner, stats
+from vicjax import judging, programs, rollouts, runner, stats
 from vicjax.td3 import TD3Config, TD3Hparams
 from vicjax.trainer import Hyper, TrainSpec, make_trainer
 
@@ -35,7 +35,7 @@ def trained():
         warmup_steps=4,  # 2 iterations of 2 environments
         chunk=ITERS,
     )
-    progs = runner.Programs(make_trainer(spec, env=FakeEnv(env_cfg)))
+    progs = programs.Programs(make_trainer(spec, env=FakeEnv(env_cfg)))
     hyper = Hyper(td3=TD3Hparams(), env=E.EnvParams())
     ts = progs.init(jax.random.PRNGKey(0), hyper)
     ts, stats = progs.chunk(ts, hyper)
@@ -148,7 +148,7 @@ def test_every_evaluation_policy_sees_the_same_episodes(trained):
     actor = jax.device_get(trained[1]).td3.actor
     key = jax.random.PRNGKey(3)
     evs = {
-        kind: jax.device_get(progs.evaluate(actor, key, hyper, runner.policy(progs, kind, a)))
+        kind: jax.device_get(progs.evaluate(actor, key, hyper, rollouts.policy(progs, kind, a)))
         for kind, a in ((0, None), (1, [0.5, -0.5, 0.25]), (2, None))
     }
     uid = [np.asarray(ev.start.qpos[:, 1]) for ev in evs.values()]
@@ -159,13 +159,13 @@ def test_every_evaluation_policy_sees_the_same_episodes(trained):
 
 
 def test_learning_gain_is_the_paired_difference_with_its_interval(trained):
-    """runner.baselines: the best constant is the best of the grid on the same episodes, and
+    """judging.baselines: the best constant is the best of the grid on the same episodes, and
     the learning gain is the mean paired difference with a 1.96 sd / sqrt(n) interval.
     Catches a gain against the worst constant, an unpaired interval, or a grid of one."""
     *_, progs, hyper = trained
     actor = jax.device_get(trained[1]).td3.actor
     key = jax.random.PRNGKey(4)
-    b = runner.baselines(progs, actor, hyper, key, 8, grid=2)
+    b = judging.baselines(progs, actor, hyper, key, 8, grid=2)
     assert b["episodes"] == 8 and b["best_constant"]["grid_per_axis"] == 2
     # the fake environment's outcome does not depend on the action: every constant ties,
     # the first of the grid is kept, and the gain is exactly zero with a zero-width interval
@@ -180,5 +180,5 @@ def test_learning_gain_is_the_paired_difference_with_its_interval(trained):
     d = np.array([1.0, 0.0, 0.0, 1.0])
     half = 1.96 * d.std(ddof=1) / 2.0
     assert g["mean"] == pytest.approx(0.5) and g["ci95"] == pytest.approx([0.5 - half, 0.5 + half])
-    assert runner._lexi_greater(np.array([[0.5], [0.1]]), np.array([[0.5], [0.0]]))[0]
-    assert not runner._lexi_greater(np.array([[0.4], [0.9]]), np.array([[0.5], [0.0]]))[0]
+    assert judging._lexi_greater(np.array([[0.5], [0.1]]), np.array([[0.5], [0.0]]))[0]
+    assert not judging._lexi_greater(np.array([[0.4], [0.9]]), np.array([[0.5], [0.0]]))[0]

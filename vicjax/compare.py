@@ -36,7 +36,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vicjax import distributed, runner, search, stats
+from vicjax import distributed, rollouts, runner, search, stats
 from vicjax import dynamics as dyn
 from vicjax.env import UR5Env
 from vicjax.runner import Programs
@@ -69,9 +69,9 @@ def grid_actions(levels: int, low: float = -1.0) -> np.ndarray:
 
 
 def _rounds(progs: Programs, actor, hyper: Hyper, key, n: int, pol: Policy):
-    """(end metrics, stiffness (M, T, E, 3), live (M, T, E)) of `runner.rounds`, episodes
+    """(end metrics, stiffness (M, T, E, 3), live (M, T, E)) of `rollouts.rounds`, episodes
     concatenated after the member axis."""
-    evs = runner.rounds(progs, actor, hyper, key, n, pol)
+    evs = rollouts.rounds(progs, actor, hyper, key, n, pol)
     end = jax.tree.map(lambda *xs: np.concatenate(xs, axis=1), *[ev.end for ev in evs])
     k = np.concatenate([np.asarray(ev.frames.stiffness) for ev in evs], axis=2)
     return end, k, np.concatenate([np.asarray(ev.live) for ev in evs], axis=2)
@@ -202,7 +202,7 @@ def compare(progs: Programs, actor, hyper: Hyper, key, n: int, levels: int) -> d
 
 @functools.cache
 def schedule_act(obs_mode: str):
-    """An open-loop stiffness schedule as a policy `act(params, obs)` for `runner.policy_rounds`:
+    """An open-loop stiffness schedule as a policy `act(params, obs)` for `rollouts.policy_rounds`:
     params is (S, act_dim), one constant action per segment of S equal segments of the episode,
     chosen by the elapsed fraction alone (`UR5Env.obs_fraction`): it never reads the state. One
     function per observation mode, so every schedule of a search shares one program. params
@@ -279,7 +279,7 @@ SEARCH_MIN_STEP = 50.0
 
 def outcomes(evs, n: int | None = None) -> dict[str, np.ndarray]:
     """Per-episode outcomes (`stats.outcomes` and the mass) of one run's evaluation rounds
-    (`runner.rounds`, `runner.policy_rounds`), concatenated, the first `n` kept."""
+    (`rollouts.rounds`, `rollouts.policy_rounds`), concatenated, the first `n` kept."""
     end = jax.tree.map(lambda *xs: np.concatenate(xs), *[ev.end for ev in evs])
     out = {**stats.outcomes(end), "mass": np.asarray(end.mass, np.float64)}
     return {k: v[:n] for k, v in out.items()}
@@ -318,7 +318,7 @@ class Episodes:
         k = np.asarray(schedule_k, np.float64).reshape(-1, 3)
         params = jnp.asarray(self._actions(k), jnp.float32)
         act = schedule_act(self.progs.spec.env.obs)
-        rounds = runner.policy_rounds(self.progs, act, params, self._vic(), self.key, self.n)
+        rounds = rollouts.policy_rounds(self.progs, act, params, self._vic(), self.key, self.n)
         return outcomes(rounds, self.n)
 
     def outcomes_each(self, schedules_k) -> dict[str, np.ndarray]:
@@ -333,7 +333,7 @@ class Episodes:
         params = [jnp.asarray(self._actions(a[r * b : (r + 1) * b]), jnp.float32)
                   for r in range(count)]  # fmt: skip
         act = schedule_act(self.progs.spec.env.obs)
-        rounds = runner.policy_rounds(
+        rounds = rollouts.policy_rounds(
             self.progs, act, params, self._vic(), self.key, self.n, per_round=True
         )
         return outcomes(rounds, self.n)

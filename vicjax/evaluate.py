@@ -39,9 +39,9 @@ import numpy as np
 
 from vicjax import checkpoint as ckpt
 from vicjax import config as vcfg
-from vicjax import plots, render, runner
+from vicjax import judging, plots, programs, render, rollouts, runner
 from vicjax.env import ENGINES
-from vicjax.trainer import BIN_NAMES, Evaluation, mass_bins
+from vicjax.trainer import BIN_NAMES, Evaluation, Policy, mass_bins
 
 
 def stiffness_by_mass(ev: Evaluation) -> dict:
@@ -111,19 +111,19 @@ def main(argv=None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     spec, hyper = cfg.spec(), cfg.hyper()
-    progs = runner.programs(spec)
+    progs = programs.for_run(spec)
     _, k_eval = runner.run_keys(cfg.train.seed)
     out = Path(args.out) if args.out else Path(args.run_dir)
     out.mkdir(parents=True, exist_ok=True)
     episodes = args.episodes or cfg.train.eval_episodes
     if args.constant is None:
-        kind, action = runner.Policy.LEARNED, None
+        kind, action = Policy.LEARNED, None
     else:
-        kind = runner.Policy.CONSTANT
+        kind = Policy.CONSTANT
         action = np.broadcast_to(np.asarray(args.constant, np.float32), (spec.td3.act_dim,))
-    pol = runner.policy(progs, kind, action)
-    evs = runner.rounds(progs, run.actor, hyper, k_eval, episodes, pol)
-    sums, ends = runner.summed(progs, evs)
+    pol = rollouts.policy(progs, kind, action)
+    evs = rollouts.rounds(progs, run.actor, hyper, k_eval, episodes, pol)
+    sums, ends = rollouts.summed(progs, evs)
     result = runner.eval_report(sums, cfg.env)
     result["trained_engine"] = trained.env.engine
     result["policy"] = "learned" if action is None else {"constant_action": action.tolist()}
@@ -132,13 +132,13 @@ def main(argv=None) -> int:
     if engine != trained.env.engine:
         # the same episodes in the engine it trained in (any --set kept)
         home = vcfg.with_values(cfg, {"env.engine": trained.env.engine})
-        own = runner.programs(home.spec())
-        _, own_ends = runner.episodes(own, run.actor, home.hyper(), k_eval, episodes, pol)
-        both = runner.side_by_side({trained.env.engine: own_ends, engine: ends})
+        own = programs.for_run(home.spec())
+        _, own_ends = rollouts.episodes(own, run.actor, home.hyper(), k_eval, episodes, pol)
+        both = judging.side_by_side({trained.env.engine: own_ends, engine: ends})
         (out / "sim_to_sim.json").write_text(json.dumps(both, indent=2) + "\n")
-        print(runner.side_by_side_table(both))
+        print(judging.side_by_side_table(both))
     if cfg.train.baselines if args.baselines is None else args.baselines:
-        result["baselines"] = runner.baselines(
+        result["baselines"] = judging.baselines(
             progs, run.actor, hyper, k_eval, episodes, cfg.train.baseline_grid
         )
     # what the judged episodes looked like: the first round's (a second run of the program

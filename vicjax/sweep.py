@@ -44,7 +44,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from vicjax import checkpoint as ckpt
-from vicjax import compare, distributed, parallel, plots, runner
+from vicjax import compare, distributed, judging, parallel, plots, programs, rollouts, runner
 from vicjax import config as vcfg
 from vicjax.env.tasks import task_class
 from vicjax.trainer import Hyper, make_trainer
@@ -151,7 +151,7 @@ class Group:
     member; `padding` says how many, and their results are dropped."""
 
     members: list[Member]
-    progs: runner.Programs
+    progs: programs.Programs
     hyper: Hyper
     keys: jax.Array
     eval_keys: jax.Array
@@ -169,23 +169,23 @@ def prepare(members: list[Member], env=None) -> Group:
     if len({program_key(m.config) for m in members}) != 1:
         raise ValueError("a group's members must share one program key")  # pragma: no cover
     cfg = members[0].config
-    devices = runner.devices_for(cfg.spec(), cfg.train.devices)
+    devices = programs.devices_for(cfg.spec(), cfg.train.devices)
     stacked = members + [members[-1]] * (parallel.padded(len(members), len(devices)) - len(members))
     run_keys = [runner.run_keys(m.seed) for m in stacked]
     hyper = _stack([m.config.hyper() for m in stacked])
     keys = jnp.stack([k[0] for k in run_keys])
     eval_keys = jnp.stack([k[1] for k in run_keys])
     if env is None:
-        progs = runner.member_programs(cfg.spec(), devices)
+        progs = programs.for_members(cfg.spec(), devices)
     else:
         split = parallel.leading(parallel.mesh(devices, "members")) if len(devices) > 1 else None
-        progs = runner.Programs(make_trainer(cfg.spec(), env=env), members=True, sharding=split)
+        progs = programs.Programs(make_trainer(cfg.spec(), env=env), members=True, sharding=split)
     if progs.sharding is not None:
         hyper, keys, eval_keys = jax.device_put((hyper, keys, eval_keys), progs.sharding)
     return Group(members, progs, hyper, keys, eval_keys, len(stacked) - len(members))
 
 
-def compile_group(g: Group) -> runner.Programs:
+def compile_group(g: Group) -> programs.Programs:
     """A group's programs compiled ahead of time (threads compile several groups at once)."""
     return g.progs.compile(g.keys, g.hyper)
 
@@ -199,7 +199,7 @@ def _partial_configs(g: Group) -> list[str]:
     return [vcfg.to_toml(m.config) for m in g.members]
 
 
-def load_partial(path: Path, g: Group, progs: runner.Programs):
+def load_partial(path: Path, g: Group, progs: programs.Programs):
     """(state, rows, next chunk, wall so far) from a program's partial checkpoint, or None if
     there is none or it was written for other members or settings."""
     if not path.exists():
@@ -222,7 +222,7 @@ def load_partial(path: Path, g: Group, progs: runner.Programs):
 def run_group(
     g: Group,
     log=print,
-    compiled: runner.Programs | None = None,
+    compiled: programs.Programs | None = None,
     partial: Path | None = None,
     writer: bool = True,
 ) -> tuple[list[list[dict]], dict | None, Any]:
@@ -235,7 +235,7 @@ def run_group(
     progs = compiled or g.progs
     cfg = g.config
     spec = progs.spec
-    total = runner.n_chunks(spec, cfg.train.iterations)
+    total = rollouts.n_chunks(spec, cfg.train.iterations)
     t0 = time.perf_counter()
     found = load_partial(partial, g, progs) if partial is not None else None
     if found is not None:
@@ -244,7 +244,7 @@ def run_group(
     else:
         ts, start, wall0 = progs.init(g.keys, g.hyper), 0, 0.0
         rows = [[] for _ in g.members]
-    for c in runner.chunks(progs, ts, g.hyper, start, total):
+    for c in rollouts.chunks(progs, ts, g.hyper, start, total):
         ts = c.state
         wall = wall0 + time.perf_counter() - t0
         iterations = distributed.host(ts.iteration)  # (members may live on other processes)
@@ -274,7 +274,7 @@ def run_group(
     return rows, comparison, ts.td3.actor
 
 
-def judge(g: Group, progs: runner.Programs, actor, rows: list[list[dict]]):
+def judge(g: Group, progs: programs.Programs, actor, rows: list[list[dict]]):
     """The members' final evaluation (`actor` stacked along the member axis): the greedy
     policy on each member's evaluation episodes, with the baselines (train.baselines) or the
     precision lift's comparison, written into each member's last row (a copy: `rows` is not
@@ -284,7 +284,7 @@ def judge(g: Group, progs: runner.Programs, actor, rows: list[list[dict]]):
     spec = progs.spec
     rows = [[*r[:-1], dict(r[-1])] for r in rows]
     n_eval = cfg.train.eval_episodes
-    sums = runner.evaluate(progs, actor, g.hyper, g.eval_keys, n_eval)
+    sums = rollouts.evaluate(progs, actor, g.hyper, g.eval_keys, n_eval)
     base = comparison = None
     by_return = task_class(spec.env.phase, spec.env.task).comparison == "return"
     if cfg.train.baselines and by_return:
@@ -294,7 +294,9 @@ def judge(g: Group, progs: runner.Programs, actor, rows: list[list[dict]]):
             progs, actor, g.hyper, g.eval_keys[0], n_eval, cfg.train.baseline_grid
         )
     elif cfg.train.baselines:
-        base = runner.baselines(progs, actor, g.hyper, g.eval_keys, n_eval, cfg.train.baseline_grid)
+        base = judging.baselines(
+            progs, actor, g.hyper, g.eval_keys, n_eval, cfg.train.baseline_grid
+        )
     for i in range(len(g.members)):
         s = runner.summarise(runner.member(sums, i))
         if base is not None:

@@ -31,7 +31,7 @@ import jax
 
 from vicjax import checkpoint as ckpt
 from vicjax import config as vcfg
-from vicjax import distributed, plots, runner
+from vicjax import distributed, judging, plots, programs, rollouts, runner
 from vicjax.tb import SummaryWriter
 
 
@@ -78,7 +78,7 @@ def prepare(args, writer: bool = True) -> tuple[vcfg.Config, Path, bool]:
     whether a fresh run's folder is free (the others never write, and would see the writer's
     first files)."""
     cfg = vcfg.load(args.config, args.set)
-    runner.device_mesh(cfg.spec(), cfg.train.devices)
+    programs.device_mesh(cfg.spec(), cfg.train.devices)
     out = Path(args.out) if args.out else Path("runs") / Path(args.config).stem
     path = runner.checkpoint_path(out)
     if args.resume:
@@ -112,8 +112,8 @@ def run(
     writer = procs.writer
     log = (lambda *a: None) if quiet or not writer else (lambda *a: print(*a, flush=True))
     spec, hyper = cfg.spec(), cfg.hyper()
-    progs = runner.programs(spec, cfg.train.devices)
-    total = runner.n_chunks(spec, cfg.train.iterations)
+    progs = programs.for_run(spec, cfg.train.devices)
+    total = rollouts.n_chunks(spec, cfg.train.iterations)
     k_init, k_eval = runner.run_keys(cfg.train.seed)
 
     t_start = time.perf_counter()
@@ -146,7 +146,7 @@ def run(
     compile_s = time.perf_counter() - t0
 
     t_loop = time.perf_counter()
-    for c in runner.chunks(progs, ts, hyper, start, total):
+    for c in rollouts.chunks(progs, ts, hyper, start, total):
         ts = c.state
         it = int(ts.iteration)
         row = runner.chunk_row(
@@ -175,10 +175,10 @@ def run(
     train_s = time.perf_counter() - t_loop
 
     t_eval = time.perf_counter()
-    sums = runner.evaluate(progs, ts.td3.actor, hyper, k_eval, cfg.train.eval_episodes)
+    sums = rollouts.evaluate(progs, ts.td3.actor, hyper, k_eval, cfg.train.eval_episodes)
     result = runner.eval_report(sums, cfg.env)
     if cfg.train.baselines:
-        result["baselines"] = runner.baselines(
+        result["baselines"] = judging.baselines(
             progs, ts.td3.actor, hyper, k_eval, cfg.train.eval_episodes, cfg.train.baseline_grid
         )
     result.update(

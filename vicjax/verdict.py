@@ -32,7 +32,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from vicjax import compare, runner
+from vicjax import compare, programs, rollouts, runner
 from vicjax import config as vcfg
 from vicjax.env import ENGINES
 
@@ -45,7 +45,7 @@ def episodes(cfg: vcfg.Config, seed: int, n: int) -> compare.Episodes:
     """`n` episodes of `cfg`'s task from PRNGKey(seed), on programs of min(n, num_envs) worlds
     (a round of the study's 1024 worlds would be paid for 64 episodes otherwise)."""
     cfg = vcfg.with_values(cfg, {"env.num_envs": min(n, cfg.env.num_envs)})
-    progs = runner.programs(cfg.spec())
+    progs = programs.for_run(cfg.spec())
     return compare.Episodes(progs, cfg.hyper(), jax.random.PRNGKey(seed), n)
 
 
@@ -70,7 +70,9 @@ def judge_members(dirs: list[Path], test: compare.Episodes, mass: np.ndarray) ->
         if cfg.spec() != test.progs.spec:
             raise SystemExit(f"{d}: its task is not the study's (another spec)")
         hyper = cfg.hyper()
-        own = compare.outcomes(runner.rounds(test.progs, r.actor, hyper, test.key, test.n), test.n)
+        own = compare.outcomes(
+            rollouts.rounds(test.progs, r.actor, hyper, test.key, test.n), test.n
+        )
         if not np.array_equal(own["mass"], mass):
             raise RuntimeError(f"{d} was judged on other episodes than the baselines")
         out.append({"dir": d, "seed": r.config.train.seed, "outcomes": own})

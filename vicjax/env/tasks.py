@@ -62,7 +62,7 @@ class LiftTask:
     judged_by: ClassVar[tuple[str, ...]] = ("success", "held", "reward")
     # the episode must run to its time limit (env.end_on_success = false)
     runs_to_time_limit: ClassVar[bool] = False
-    # a sweep's baselines (train.baselines): "thesis" (`runner.baselines`: random, exploring,
+    # a sweep's baselines (train.baselines): "thesis" (`judging.baselines`: random, exploring,
     # the best constant) or "return" (`vicjax.compare`: constants, per-mass oracle, fixed, random)
     comparison: ClassVar[str] = "thesis"
 

@@ -17,7 +17,6 @@ import jax
 
 from vicjax import dynamics as dyn
 from vicjax import robot
-from vicjax.env.engines import ENGINES
 
 PHASES = dyn.PHASES  # ("approach", "lift"): where the episode starts and what it reaches
 # "rich_error" is "rich" with the goal error x_d - p in centimetres, clipped to +-ERROR_CLIP:
@@ -111,7 +110,6 @@ def check_config(cfg: EnvConfig) -> None:
         ("env.goal", cfg.goal, GOAL_MODES),
         ("env.law", cfg.law, LAWS),
         ("env.servo", cfg.servo, SERVOS),
-        ("env.engine", cfg.engine, ENGINES),
     ):
         if value not in allowed:
             raise ValueError(f"{field} must be one of {list(allowed)}, got {value!r}")

@@ -30,7 +30,7 @@ control_dt.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -86,18 +86,16 @@ class UR5Env(Environment):
     robot: robot.Robot
     task: LiftTask | PrecisionLiftTask | ApproachTask
     interface: AdmittanceInterface | ThesisCodeAdmittance | TorqueInterface
-    engine: Any  # an engine of vicjax.env.engines (MjxEngine, MujocoEngine)
+    engine: engines.Engine  # MjxEngine or MujocoEngine (vicjax.env.engines)
 
     @classmethod
     def create(cls, cfg: EnvConfig) -> UR5Env:
         check_config(cfg)
+        # the names first (each ValueError names its field), before the scene is loaded
+        task, engine = make_task(cfg), engines.engine_class(cfg.engine)
         rob = robot.load(cfg.interface, timestep=cfg.physics_dt, servo=cfg.servo)
         return cls(
-            cfg=cfg,
-            robot=rob,
-            task=make_task(cfg),
-            interface=make_interface(cfg),
-            engine=engines.make(cfg.engine, rob),
+            cfg=cfg, robot=rob, task=task, interface=make_interface(cfg), engine=engine.create(rob)
         )
 
     def run_on(self, params: EnvParams):
