@@ -39,7 +39,7 @@ import numpy as np
 from vicjax import distributed, rollouts, runner, search, stats
 from vicjax import dynamics as dyn
 from vicjax.env import UR5Env
-from vicjax.runner import Programs
+from vicjax.programs import Programs
 from vicjax.stats import paired_gain
 from vicjax.trainer import BIN_NAMES, MASS_BINS, Hyper, Policy, mass_bins
 
