@@ -313,7 +313,9 @@ def brax_sac(setting: str, seed: int, clock, engine: str = "mujoco") -> Trained:
             ),
         )  # fmt: skip
         if setting == "gpu":  # vicjax's GPU config's batch: 4096 worlds, 32 updates of 2048
-            kw.update(num_timesteps=400_000_000, num_envs=4096, batch_size=2048,
+            # (num_timesteps / num_evals is the env steps between two looks at the clock: 100k,
+            # a few seconds on a card; 1M made a look every ~100 s and a curve of one point)
+            kw.update(num_timesteps=40_000_000, num_envs=4096, batch_size=2048,
                       grad_updates_per_step=32, min_replay_size=40_960,
                       max_replay_size=1_000_000)  # fmt: skip
     fn = functools.partial(sac.train, environment=env, episode_length=env.episode_steps,
@@ -340,7 +342,9 @@ def brax_ppo(setting: str, seed: int, clock, engine: str = "mujoco") -> Trained:
             ),
         )  # fmt: skip
         if setting == "gpu":  # 4096 worlds, Brax's usual MJX batch shape
-            kw.update(num_timesteps=800_000_000, num_envs=4096, batch_size=1024,
+            # (200k env steps between looks at the clock; 2M let the 2026-12-22 run train 318 s
+            # of a 150-s budget before its first look after compiling)
+            kw.update(num_timesteps=80_000_000, num_envs=4096, batch_size=1024,
                       num_minibatches=32)  # fmt: skip
     fn = functools.partial(ppo.train, environment=env, episode_length=env.episode_steps,
                            seed=seed)  # fmt: skip
