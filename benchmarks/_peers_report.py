@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from vicjax.compare import over_seeds
+from vicjax.stats import paired_gain
 
 NAMES = {
     "vicjax_td3": "vicjax TD3",
@@ -72,6 +73,7 @@ def summarise(out: Path) -> dict:
             "machines": [r["machine"] for r in rs],
             "dates": sorted({r["date"] for r in rs}),
             "budget_s": rs[0]["budget_s"],
+            "train_wall_s": [r["train_wall_s"] for r in rs],
         }
     return {
         "baselines": {
@@ -80,6 +82,9 @@ def summarise(out: Path) -> dict:
             "curve_best_constant_return": curve_best,
             "judge_random_return": float(np.mean(base["judge"]["random"]["reward"])),
             "judge_fixed_return": float(np.mean(base["judge"]["fixed"]["reward"])),
+            "curve_episodes": len(base["curve"]["best_constant"]["reward"]),
+            "engine": base.get("engine", "mujoco"),
+            "machine": base.get("machine", ""),
         },
         "rows": table,
         "runs": {k: [(r["seed"], r["curve"]) for r in v] for k, v in rows.items()},
@@ -87,7 +92,22 @@ def summarise(out: Path) -> dict:
     }
 
 
-AT_MIN = (1, 2, 5, 10, 15)  # the equal-wall-clock table's times
+AT_FRACTION = (1 / 15, 2 / 15, 1 / 3, 2 / 3, 1.0)  # of the budget: 1, 2, 5, 10, 15 min of 900 s
+
+
+def at_times(budget_s: float) -> list[tuple[str, float]]:
+    """The equal-wall-clock table's columns: (label, seconds), minutes for a CPU budget and
+    seconds for a GPU's short one."""
+    out = []
+    for f in AT_FRACTION:
+        t = budget_s * f
+        out.append((f"{t / 60:g} min" if budget_s >= 600 else f"{t:.0f} s", t))
+    return out
+
+
+def main_setting(rows: dict) -> str:
+    """vicjax's row the aims compare: its GPU setting where the runs are MJX's, else suited."""
+    return "gpu" if "vicjax_td3/gpu" in rows and "vicjax_td3/suited" not in rows else "suited"
 
 
 def at_wall(curve: list[dict], seconds: float):
@@ -121,7 +141,8 @@ def aims(s: dict, runs: dict) -> dict:
     against the fastest peer's (means over seeds, runs that never reach it left out and
     counted); (2) vicjax's final return against each peer's better setting, over seeds."""
     rows = s["rows"]
-    mine = rows.get("vicjax_td3/suited")
+    mine_key = f"vicjax_td3/{main_setting(rows)}"
+    mine = rows.get(mine_key)
     if mine is None:
         return {}
 
@@ -140,7 +161,7 @@ def aims(s: dict, runs: dict) -> dict:
         out["reach"]["ratio"] = own / reached[fastest][0]
         out["reach"]["met"] = bool(out["reach"]["ratio"] <= 0.2)
     final = {}
-    vic = [r["final"]["learned"]["reward"] for _, r in sorted(runs["vicjax_td3/suited"])]
+    vic = [r["final"]["learned"]["reward"] for _, r in sorted(runs[mine_key])]
     by_trainer: dict[str, str] = {}
     for k, r in peers.items():  # each peer's better setting: the higher mean final return
         t = r["trainer"]
@@ -149,16 +170,22 @@ def aims(s: dict, runs: dict) -> dict:
     for t, k in by_trainer.items():
         theirs = [r["final"]["learned"]["reward"] for _, r in sorted(runs[k])]
         d = difference(vic, theirs)
+        if d["spread_of"] == "none":  # one seed a side: the episodes' spread, paired (the
+            # same judge's episodes), says nothing of the seed's; named so in the table
+            ep = paired_gain(runs[mine_key][0][1]["per_episode"]["reward"],
+                             runs[k][0][1]["per_episode"]["reward"])  # fmt: skip
+            d.update(ci95=ep["ci95"], spread_of="one seed each: the episodes'")
         d["met"] = bool(d["mean"] >= 0.0)
         d["setting"] = rows[k]["setting"]
         final[t] = d
     out["final_return"] = final
     at = {}
+    times = at_times(mine["budget_s"])
     for k in rows:
         rs = sorted(runs[k])
-        at[k] = {f"{m}min": over_seeds([at_wall(r["curve"], 60 * m) for _, r in rs])
-                 if all(at_wall(r["curve"], 60 * m) is not None for _, r in rs) else None
-                 for m in AT_MIN}  # fmt: skip
+        at[k] = {label: over_seeds([at_wall(r["curve"], t) for _, r in rs])
+                 if all(at_wall(r["curve"], t) is not None for _, r in rs) else None
+                 for label, t in times}  # fmt: skip
     out["return_at_wall"] = at
     return out
 
@@ -171,7 +198,9 @@ def _ci(x: dict, fmt: str = "{:+.1f}") -> str:
 
 
 def _cpu(machine: str) -> str:
-    """'2-core CPU (AMD EPYC)' -> 'AMD EPYC'."""
+    """'2-core CPU (AMD EPYC)' -> 'AMD EPYC'; a GPU machine by its card."""
+    if machine.startswith("NVIDIA"):
+        return machine.split(",")[0]
     return machine.split("(", 1)[1].rstrip(")") if "(" in machine else machine
 
 
@@ -188,11 +217,12 @@ def markdown(s: dict) -> str:
     lines = [
         f"Judge: 1024 episodes of the study (best constant {b['judge_best_constant_return']:.1f}, "
         f"per-mass oracle {b['judge_oracle_return']:.1f}, fixed {b['judge_fixed_return']:.1f}, "
-        f"random {b['judge_random_return']:.1f}); curve: 128 other episodes (best constant "
+        f"random {b['judge_random_return']:.1f}); curve: {b['curve_episodes']} other episodes "
+        "(best constant "
         f"{b['curve_best_constant_return']:.1f}).",
         "",
-        "| trainer | setting | seeds (CPU) | env steps/s | reaches best constant (s) | env steps "
-        "then | final return | held | vs best constant | vs oracle |",
+        "| trainer | setting | seeds (machine) | env steps/s | reaches best constant (s) | "
+        "env steps then | final return | held | vs best constant | vs oracle |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for row in s["rows"].values():
@@ -208,6 +238,17 @@ def markdown(s: dict) -> str:
             f"{_ci(row['return'], '{:.1f}')} | {_ci(row['held'], '{:.3f}')} | "
             f"{_ci(row['gain_best_constant'])} | {_ci(row['gain_oracle'])} |"
         )
+    over = [(row, w) for row in s["rows"].values() for w in row["train_wall_s"]
+            if w > 1.05 * row["budget_s"]]  # fmt: skip
+    if over:
+        lines += [
+            "",
+            "Over budget (the library looks at the clock only between its own pieces of training):",
+        ] + [  # fmt: skip
+            f"- {NAMES[row['trainer']]} ({row['setting']}) trained {w:.0f} s of a "
+            f"{row['budget_s']:.0f}-s budget"
+            for row, w in over
+        ]
     lines += ["", "Commands (per row, one per seed; versions in each run.json and peers.json):", ""]
     for row in s["rows"].values():
         cmds = "; ".join(f"`{c}`" for c in row["commands"])
@@ -231,7 +272,9 @@ def figure(s: dict, path: Path) -> None:
             wall = [p["wall_s"] / 60 for p in curve]
             steps = [p["env_steps"] for p in curve]
             label = f"{NAMES[trainer]} ({setting})" if i == 0 else None
-            kw = dict(color=colors[trainer], ls=style, lw=1.4, alpha=0.85, label=label)
+            kw = dict(
+                color=colors[trainer], ls=style, lw=1.4, alpha=0.85, label=label, marker=".", ms=4
+            )  # (a library that looks at the clock once leaves one point)
             axes[0, 0].plot(wall, [p["reward"] for p in curve], **kw)
             axes[0, 1].plot(steps, [p["reward"] for p in curve], **kw)
             axes[1, 0].plot(wall, [p["held"] for p in curve], **kw)
@@ -239,7 +282,7 @@ def figure(s: dict, path: Path) -> None:
     for ax in axes[0]:
         ax.axhline(best, color="k", lw=0.8, ls="--", label="best constant")
         ax.set_ylim(max(-400, ax.get_ylim()[0]), None)
-        ax.set_ylabel("return (128 curve episodes)")
+        ax.set_ylabel(f"return ({s['baselines']['curve_episodes']} curve episodes)")
     for ax in axes[1]:
         ax.set_ylabel("held success")
         ax.set_ylim(-0.02, 1.02)
@@ -249,8 +292,12 @@ def figure(s: dict, path: Path) -> None:
         ax.set_xlabel("env steps")
         ax.set_xscale("log")
     axes[0, 0].legend(fontsize=7, ncol=2)
-    fig.suptitle("The precision lift (torque, rich_error, 1-4 kg), C MuJoCo, 2-core CPU: "
-                 "every trainer on the same 15 min")  # fmt: skip
+    b = s["baselines"]
+    budget = max(r["budget_s"] for r in s["rows"].values())
+    where = ("C MuJoCo, 2-core CPU" if b["engine"] == "mujoco"
+             else f"MJX, {b['machine'].split(',')[0]}")  # fmt: skip
+    fig.suptitle(f"The precision lift (torque, rich_error, 1-4 kg), {where}: every trainer on "
+                 f"the same {budget:.0f} s")  # fmt: skip
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -259,6 +306,7 @@ def figure(s: dict, path: Path) -> None:
 def aims_markdown(a: dict) -> str:
     if not a:
         return ""
+    labels = list(next(iter(a["return_at_wall"].values())))
     r = a["reach"]
     lines = ["", "Aim 1 (vicjax reaches the best constant's return in at most a fifth of the "
              "fastest peer's wall clock): "]  # fmt: skip
@@ -279,17 +327,21 @@ def aims_markdown(a: dict) -> str:
     for t, d in a["final_return"].items():
         lo, hi = d["ci95"]
         lines.append(f"| {NAMES[t]} ({d['setting']}) | {d['mean']:+.1f} [{lo:+.1f}, {hi:+.1f}] "
-                     f"| {d['spread_of']}'s seeds | {'yes' if d['met'] else 'no'} | "
+                     f"| {_spread(d['spread_of'])} | {'yes' if d['met'] else 'no'} | "
                      f"{'yes' if lo > 0 else 'no'} |")  # fmt: skip
     lines += ["", "Return at equal wall clock (curve episodes; the last snapshot by then, mean "
               "over seeds):", "",
-              "| trainer | setting | " + " | ".join(f"{m} min" for m in AT_MIN) + " |",
-              "|---|---|" + "---|" * len(AT_MIN)]  # fmt: skip
+              "| trainer | setting | " + " | ".join(labels) + " |",
+              "|---|---|" + "---|" * len(labels)]  # fmt: skip
     for k, row in a["return_at_wall"].items():
         t, setting = k.split("/")
         cells = ["-" if x is None else f"{x['mean']:.1f}" for x in row.values()]
         lines.append(f"| {NAMES[t]} | {setting} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def _spread(who: str) -> str:
+    return who if who.startswith("one seed") else f"{who}'s seeds"
 
 
 def per_cpu(s: dict) -> dict:
@@ -312,8 +364,8 @@ def _secs(x) -> str:
 
 
 def per_cpu_markdown(pc: dict) -> str:
-    lines = ["", "Per CPU (each seed: env steps/s, s to the best constant's return, final "
-             "return):", "", "| CPU | trainer | setting | seeds |",
+    lines = ["", "Per machine (each seed: env steps/s, s to the best constant's return, final "
+             "return):", "", "| machine | trainer | setting | seeds |",
              "|---|---|---|---|"]  # fmt: skip
     for cpu, rows in pc.items():
         for key in sorted(rows, key=lambda k: (ORDER.index(k.split("/")[0]), k.split("/")[1])):

@@ -23,7 +23,7 @@ comes after the budget, outside it, the same for everyone:
     python benchmarks/peers.py baselines             # once: the judge's baselines
     python benchmarks/peers.py train sb3_td3 suited 0 [--budget 900]
     python benchmarks/peers.py all [--budget 900]    # every run not yet done, then report
-    python benchmarks/peers.py report                # table, curves.png, peers.json
+    python benchmarks/peers.py report [--out DIR]    # table, curves.png, peers.json
 
 Every run writes results/peers/runs/NAME/run.json (settings, versions, command, snapshots'
 curve points, the final judgement) and policy.npz (the final parameters). `all` skips runs
@@ -355,7 +355,8 @@ def main(argv=None) -> int:
     a.add_argument("--budget", type=float, default=BUDGET_S)
     a.add_argument("--pause-file")
     a.add_argument("--only", nargs="*")
-    sub.add_parser("report")
+    r = sub.add_parser("report")
+    r.add_argument("--out", type=Path, default=OUT, help="(results/peers_mjx for the GPU's)")
     args = ap.parse_args(argv)
     if args.cmd == "baselines":
         res = baselines(args.engine)
@@ -383,7 +384,7 @@ def main(argv=None) -> int:
     if args.cmd == "report":
         from _peers_report import report
 
-        report(OUT)
+        report(args.out)
         return 0
     return 2
 

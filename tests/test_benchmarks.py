@@ -40,3 +40,16 @@ def test_peers_report_compares_at_equal_wall_clock_and_over_seeds():
     assert one["spread_of"] == "vicjax"
     half = stats.t.ppf(0.975, 2) * np.std(a, ddof=1) / np.sqrt(3)
     np.testing.assert_allclose(one["ci95"], [one["mean"] - half, one["mean"] + half])
+
+
+def test_peers_report_times_follow_the_budget_and_the_gpu_rows_are_compared():
+    """The equal-wall-clock columns are fractions of the runs' budget (catches a GPU's 150-s
+    runs judged at 1-15 min, where every cell is its final policy), and on the GPU's runs the
+    aims compare vicjax's `gpu` row (catches aims silently empty there)."""
+    rep = _bench.load("_peers_report")
+    assert rep.at_times(900.0) == [("1 min", 60.0), ("2 min", 120.0), ("5 min", 300.0),
+                                   ("10 min", 600.0), ("15 min", 900.0)]  # fmt: skip
+    assert [label for label, _ in rep.at_times(150.0)] == ["10 s", "20 s", "50 s", "100 s",
+                                                           "150 s"]  # fmt: skip
+    assert rep.main_setting({"vicjax_td3/gpu": {}, "brax_sac/gpu": {}}) == "gpu"
+    assert rep.main_setting({"vicjax_td3/suited": {}, "vicjax_td3/gpu": {}}) == "suited"
