@@ -30,6 +30,17 @@ def test_command_line_modules_never_import_each_other(cli):
     assert not (_imports(cli) & other)
 
 
+@pytest.mark.parametrize("cli", ["train", "evaluate"])
+def test_train_and_evaluate_are_thin_over_their_library(cli):
+    """`train` and `evaluate` parse arguments and report; the work is vicjax.training's and
+    vicjax.evaluation's, which a notebook or a benchmark calls without argv. Catches library
+    work (a function or class beside main and parse_args) moving back into a command line."""
+    tree = ast.parse((PKG / f"{cli}.py").read_text())
+    defined = {n.name for n in tree.body if isinstance(n, ast.FunctionDef | ast.ClassDef)}
+    assert defined <= {"main", "parse_args"}, defined
+    assert {"train": "vicjax.training", "evaluate": "vicjax.evaluation"}[cli] in _imports(cli)
+
+
 @pytest.mark.parametrize(
     "name", ["dynamics", "arm_model", "kinematics", "td3", "nn", "optim", "replay", "trainer"]
 )

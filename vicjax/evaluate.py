@@ -26,35 +26,20 @@ controller, interface, law and stiffness map) are refused, naming the field
 `--constant A [A A]` judges the run's controller under one constant action (in [-1, 1], one
 for every axis or one per axis) instead of its actor, on the same episodes: what that
 controller can do at best or at a bound, beside what it learned.
+
+The thin command line around `vicjax.evaluation` (`judge`, `write`, `video`).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
-import numpy as np
-
 from vicjax import checkpoint as ckpt
 from vicjax import config as vcfg
-from vicjax import judging, plots, programs, render, rollouts, runner
+from vicjax import evaluation, judging, render
 from vicjax.env import ENGINES
-from vicjax.trainer import BIN_NAMES, Evaluation, Policy, mass_bins
-
-
-def stiffness_by_mass(ev: Evaluation) -> dict:
-    """Mean chosen stiffness (N/m) per axis over the steps of first episodes, per mass bin."""
-    live = np.asarray(ev.live, float)
-    bins = np.asarray(mass_bins(ev.mass))
-    k = np.asarray(ev.frames.stiffness)
-    out = {}
-    for b, name in enumerate(BIN_NAMES):
-        w = live * bins[None, :, b]
-        if w.sum() > 0:
-            out[name] = [float((k[..., a] * w).sum() / w.sum()) for a in range(3)]
-    return out
 
 
 def main(argv=None) -> int:
@@ -96,68 +81,20 @@ def main(argv=None) -> int:
     )
     args = ap.parse_args(argv)
     try:
-        if args.episodes is not None and args.episodes < 1:
-            raise vcfg.ConfigError(f"--episodes must be >= 1, got {args.episodes}")
-        c = args.constant
-        if c is not None and (len(c) not in (1, 3) or any(abs(a) > 1.0 for a in c)):
-            raise vcfg.ConfigError(f"--constant takes 1 or 3 actions in [-1, 1], got {c}")
-        run = runner.restore(args.run_dir, args.checkpoint)
-        trained = run.config
-        cfg = vcfg.for_judging(trained, args.set)
-        if args.engine:
-            cfg = vcfg.with_values(cfg, {"env.engine": args.engine})
-        engine = cfg.env.engine
+        judged = evaluation.judge(
+            args.run_dir, checkpoint=args.checkpoint, overrides=args.set, engine=args.engine,
+            episodes=args.episodes, constant=args.constant, baselines=args.baselines,
+        )  # fmt: skip
     except (vcfg.ConfigError, ckpt.CheckpointError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    spec, hyper = cfg.spec(), cfg.hyper()
-    progs = programs.for_run(spec)
-    _, k_eval = runner.run_keys(cfg.train.seed)
     out = Path(args.out) if args.out else Path(args.run_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    episodes = args.episodes or cfg.train.eval_episodes
-    if args.constant is None:
-        kind, action = Policy.LEARNED, None
-    else:
-        kind = Policy.CONSTANT
-        action = np.broadcast_to(np.asarray(args.constant, np.float32), (spec.td3.act_dim,))
-    pol = rollouts.policy(progs, kind, action)
-    evs = rollouts.rounds(progs, run.actor, hyper, k_eval, episodes, pol)
-    sums, ends = rollouts.summed(progs, evs)
-    result = runner.eval_report(sums, cfg.env)
-    result["trained_engine"] = trained.env.engine
-    result["policy"] = "learned" if action is None else {"constant_action": action.tolist()}
-    result["judged_with"] = list(args.set)
-    (out / "eval_config.toml").write_text(vcfg.to_toml(cfg))
-    if engine != trained.env.engine:
-        # the same episodes in the engine it trained in (any --set kept)
-        home = vcfg.with_values(cfg, {"env.engine": trained.env.engine})
-        own = programs.for_run(home.spec())
-        _, own_ends = rollouts.episodes(own, run.actor, home.hyper(), k_eval, episodes, pol)
-        both = judging.side_by_side({trained.env.engine: own_ends, engine: ends})
-        (out / "sim_to_sim.json").write_text(json.dumps(both, indent=2) + "\n")
-        print(judging.side_by_side_table(both))
-    if cfg.train.baselines if args.baselines is None else args.baselines:
-        result["baselines"] = judging.baselines(
-            progs, run.actor, hyper, k_eval, episodes, cfg.train.baseline_grid
-        )
-    # what the judged episodes looked like: the first round's (a second run of the program
-    # only for the plots doubled the cost of a judging in MJX on a CPU)
-    ev = evs[0]
-    result.update(
-        checkpoint=str(run.checkpoint),
-        iteration=int(run.meta["iteration"]),
-        env_steps=int(run.meta["iteration"]) * spec.num_envs,
-        stiffness_by_mass_n_per_m=stiffness_by_mass(ev),
-    )
-    (out / "eval.json").write_text(json.dumps(result, indent=2) + "\n")
-    written = [p.name for p in plots.episodes(ev, out=out, dt=spec.env.period)]
+    written = evaluation.write(judged, out)
+    if judged.sim_to_sim is not None:
+        print(judging.side_by_side_table(judged.sim_to_sim))
     if args.video:
         try:
-            video = render.evaluation_video(
-                progs.trainer.env.robot.mj_model, ev, spec.env.period, out / "episodes.mp4",
-                out / "episodes.gif", episodes=args.video_episodes,
-            )  # fmt: skip
+            video = evaluation.video(judged, out, args.video_episodes)
         except render.RenderUnavailable as err:
             print(f"error: --video: {err}", file=sys.stderr)
             return 2
@@ -166,9 +103,10 @@ def main(argv=None) -> int:
             f"video: {video['frames']} frames of {video['episodes']} episodes, "
             f"{video['width']}x{video['height']}, {video['seconds']:.1f} s ({video['backend']})"
         )
+    r = judged.result
     print(
-        f"success {result['success_rate']:.3f} (held {result['held_rate']:.3f}) over "
-        f"{result['episodes']} episodes on {engine}; wrote {out / 'eval.json'}, "
+        f"success {r['success_rate']:.3f} (held {r['held_rate']:.3f}) over "
+        f"{r['episodes']} episodes on {judged.config.env.engine}; wrote {out / 'eval.json'}, "
         f"{', '.join(written)}"
     )
     return 0
