@@ -77,6 +77,9 @@ def measure(cfg: vcfg.Config, masses, actions: np.ndarray, episodes: int, seed: 
         "final_distance_m": per_cell(jnp.linalg.norm(end.dist, axis=-1)).tolist(),
         "final_dz_m": per_cell(end.dist[..., 2]).tolist(),
         "dropped": per_cell(end.dropped).tolist(),
+        # N, the task's contact force at its largest in the episode (the place task: the
+        # table's push beyond the cube's weight; 0 for a task that measures none)
+        "peak_force_n": per_cell(end.peak_force).tolist(),
         "wall_s_with_compile": wall,
     }
 
@@ -103,12 +106,12 @@ def table(res: dict, summary: dict) -> str:
     k = np.asarray(res["stiffness_n_per_m"])
     rows = [
         f"{'K (N/m)':>22} | "
-        + " | ".join(f"{m:>4.1f} kg ret / held / dz" for m in res["masses_kg"])
+        + " | ".join(f"{m:>4.1f} kg ret / held / dz / peak F" for m in res["masses_kg"])
     ]
     for i in range(len(k)):
         cells = [
             f"{res['return'][j][i]:8.1f} / {res['held'][j][i]:4.2f} / "
-            f"{100 * res['final_dz_m'][j][i]:4.1f}cm"
+            f"{100 * res['final_dz_m'][j][i]:4.1f}cm / {res['peak_force_n'][j][i]:5.1f}N"
             for j in range(len(res["masses_kg"]))
         ]
         rows.append(

@@ -246,7 +246,7 @@ def test_approach_phase_goal_is_the_cube():
         (dict(obs="pixels"), "env.obs"),
         (dict(goal="anywhere"), "env.goal"),
         (dict(control_dt=0.2005), "env.control_dt"),
-        (dict(task="place"), "env.task"),
+        (dict(task="stack"), "env.task"),
         (dict(phase="approach", task="precision"), "env.phase"),
         (dict(engine="bullet"), "env.engine"),
     ],

@@ -61,9 +61,9 @@ def test_every_task_declares_what_the_trainer_and_the_comparison_ask():
     return-based comparison."""
     from vicjax.env import tasks
 
-    assert E.TASKS == tasks.TASKS == ("thesis", "precision")
+    assert E.TASKS == tasks.TASKS == ("thesis", "precision", "place")
     seen = set()
-    for cls in tasks.TASK_CLASSES:
+    for cls in tasks.task_classes():
         assert (cls.phase, cls.name) not in seen
         seen.add((cls.phase, cls.name))
         assert tasks.task_class(cls.phase, cls.name) is cls

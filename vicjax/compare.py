@@ -278,10 +278,15 @@ SEARCH_MIN_STEP = 50.0
 
 
 def outcomes(evs, n: int | None = None) -> dict[str, np.ndarray]:
-    """Per-episode outcomes (`stats.outcomes` and the mass) of one run's evaluation rounds
-    (`rollouts.rounds`, `rollouts.policy_rounds`), concatenated, the first `n` kept."""
+    """Per-episode outcomes (`stats.outcomes`, the mass and the task's peak contact force) of
+    one run's evaluation rounds (`rollouts.rounds`, `rollouts.policy_rounds`), concatenated,
+    the first `n` kept."""
     end = jax.tree.map(lambda *xs: np.concatenate(xs), *[ev.end for ev in evs])
-    out = {**stats.outcomes(end), "mass": np.asarray(end.mass, np.float64)}
+    out = {
+        **stats.outcomes(end),
+        "mass": np.asarray(end.mass, np.float64),
+        "peak_force": np.asarray(end.peak_force, np.float64),
+    }
     return {k: v[:n] for k, v in out.items()}
 
 

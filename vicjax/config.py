@@ -146,7 +146,8 @@ class EnvSection:
     task: str = _f(
         _ENV.task, "static", choices=vic_env.TASKS,
         doc="thesis: the thesis's reward and success; precision: the precision lift (held "
-        "within success_dist to the end, a bonus per step held, a cost per kN/m of stiffness)",
+        "within success_dist to the end, a bonus per step held, a cost per kN/m of stiffness); "
+        "place: carry, set down gently on a target, release (vicjax.env.place)",
     )  # fmt: skip
     hold_bonus: float = _f(
         _PAR.hold_bonus, "traced", 0.0, 1e6, doc="precision: reward per step held"
@@ -163,6 +164,18 @@ class EnvSection:
         1e6,
         doc="precision: cost per step per kN/m of mean translational K",
     )
+    place_depth: float = _f(
+        _PAR.place_depth, "traced", 0.0, 0.1,
+        doc="place: m the set-down's setpoint lies below the cube's resting point",
+    )  # fmt: skip
+    force_limit: float = _f(
+        _PAR.force_limit, "traced", 0.0, 1e4,
+        doc="place: N the table's push on the cube may exceed its weight (held needs it)",
+    )  # fmt: skip
+    force_cost: float = _f(
+        _PAR.force_cost, "traced", 0.0, 1e6,
+        doc="place: cost per step per N of the push beyond weight + force_limit",
+    )  # fmt: skip
 
 
 @dataclasses.dataclass(frozen=True)
@@ -298,6 +311,9 @@ class Config:
             hold_steps=e.hold_steps,
             hold_bonus=e.hold_bonus,
             stiffness_cost=e.stiffness_cost,
+            place_depth=e.place_depth,
+            force_limit=e.force_limit,
+            force_cost=e.force_cost,
         )
         td3 = TD3Hparams(
             actor_lr=t.lr,

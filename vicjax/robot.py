@@ -79,6 +79,7 @@ def load(
     timestep: float | None = None,
     scene: str | Path | None = None,
     servo: str = "plain",
+    additions=None,
 ) -> Robot:
     """Loads the lift scene once and resolves every name the rest of vicjax uses.
 
@@ -89,6 +90,8 @@ def load(
     friction) gets gravcomp = 1 and the arm joints actuatorgravcomp, so MJX adds g(q) of those
     bodies to the servos' torque at every physics step, clamped with it to the joints'
     actuator force range. The law's gamma = J^-T g is unchanged (qfrc_bias ignores gravcomp).
+    additions: a task's own parts of the scene (`additions(spec)` edits the `mujoco.MjSpec`
+    before it compiles: sites, sensors), so a task that needs none leaves the scene as written.
     """
     if interface not in INTERFACES:
         raise ValueError(f"interface must be one of {INTERFACES}, got {interface!r}")
@@ -99,8 +102,13 @@ def load(
     path = Path(scene) if scene is not None else assets_dir() / "lift_scene.xml"
     if not path.is_file():
         raise FileNotFoundError(f"scene file not found: {path}")
-    if servo == "gravcomp":
-        m = _gravcomp_model(path)
+    if servo == "gravcomp" or additions is not None:
+        spec = mujoco.MjSpec.from_file(str(path))
+        if servo == "gravcomp":
+            _gravcomp(spec)
+        if additions is not None:
+            additions(spec)
+        m = spec.compile()
     else:
         m = mujoco.MjModel.from_xml_path(str(path))
     if timestep is not None:
@@ -145,17 +153,37 @@ def load(
     )
 
 
-def _gravcomp_model(path: Path) -> mujoco.MjModel:
-    """The scene compiled with gravity compensation on the arm's subtree. It must be set in the
-    spec: MuJoCo counts gravcomp bodies at compile time (MJX's flg_gravcomp), so writing
-    body_gravcomp into a compiled model has no effect."""
-    spec = mujoco.MjSpec.from_file(str(path))
+def _gravcomp(spec: mujoco.MjSpec) -> None:
+    """Gravity compensation on the arm's subtree. It must be set in the spec: MuJoCo counts
+    gravcomp bodies at compile time (MJX's flg_gravcomp), so writing body_gravcomp into a
+    compiled model has no effect."""
     first = spec.body(_ARM_ROOT)
     for b in [first, *first.find_all(mujoco.mjtObj.mjOBJ_BODY)]:
         b.gravcomp = 1.0
     for name in ARM_JOINTS:
         spec.joint(name).actgravcomp = True  # through the servos, within their force range
-    return spec.compile()
+
+
+def add_touch_under(spec: mujoco.MjSpec, geom: str, name: str, margin: float, half_thick: float):
+    """A touch sensor `name` under the box `geom` (a task's scene addition): the sum of the
+    normal forces of its body's contacts whose points lie in a slab under the box's bottom face,
+    `margin` larger than the face on every side and `half_thick` thick each way of it, N."""
+    g = spec.geom(geom)
+    hx, hy, hz = (float(v) for v in g.size[:3])
+    pos = [float(g.pos[0]), float(g.pos[1]), float(g.pos[2]) - hz]
+    g.parent.add_site(
+        name=name, type=mujoco.mjtGeom.mjGEOM_BOX, size=[hx + margin, hy + margin, half_thick],
+        pos=pos, group=5,
+    )  # fmt: skip
+    spec.add_sensor(
+        name=name, type=mujoco.mjtSensor.mjSENS_TOUCH, objtype=mujoco.mjtObj.mjOBJ_SITE,
+        objname=name,
+    )  # fmt: skip
+
+
+def sensor_adr(robot: Robot, name: str) -> int:
+    """Where the sensor `name` reads in sensordata (ValueError if the scene has none)."""
+    return int(robot.mj_model.sensor_adr[_id(robot.mj_model, mujoco.mjtObj.mjOBJ_SENSOR, name)])
 
 
 _ARM_ROOT = "link1"  # the first moving body of the arm; the gripper and fingers lie below it

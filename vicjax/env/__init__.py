@@ -30,7 +30,6 @@ from vicjax.env.tasks import (
     CUBE_SPAWN_HIGH,
     CUBE_SPAWN_LOW,
     LIFT_HEIGHT,
-    TASK_CLASSES,
     TASKS,
     THESIS_LIFT_GOAL_XY,
     UPPER_HIGH,
@@ -42,6 +41,7 @@ from vicjax.env.tasks import (
     make_task,
     precision_reward,
     task_class,
+    task_classes,
     thesis_reward,
 )
 from vicjax.env.types import (
@@ -78,7 +78,6 @@ __all__ = [
     "PHASES",
     "SERVOS",
     "TASKS",
-    "TASK_CLASSES",
     "THESIS_LIFT_GOAL_XY",
     "UPPER_HIGH",
     "UPPER_LOW",
@@ -108,6 +107,7 @@ __all__ = [
     "make_interface",
     "make_task",
     "task_class",
+    "task_classes",
     "precision_reward",
     "thesis_reward",
 ]

@@ -77,24 +77,38 @@ class MjxEngine:
         models, data = jax.vmap(self.world, out_axes=(axes, 0))(mass, phys)
         return models, data, axes
 
+    def _peak(self, d: mjx.Data):
+        """The start of a period's sensor maxima (None in a scene without sensors)."""
+        n = self.robot.mj_model.nsensordata
+        return jnp.full((n,), -jnp.inf, d.qpos.dtype) if n else None
+
+    @staticmethod
+    def _fold(peak, d: mjx.Data):
+        # mjx.step computes the sensors in its forward pass, on the state it then integrates
+        return None if peak is None else jnp.maximum(peak, d.sensordata)
+
     def run(self, mass, phys: Physics, ctrl) -> Physics:
         m, d = self.world(mass, phys)
 
-        def body(d, c):
-            return mjx.step(m, d.replace(ctrl=c)), None
+        def body(carry, c):
+            d, peak = carry
+            d = mjx.step(m, d.replace(ctrl=c))
+            return (d, self._fold(peak, d)), None
 
-        d, _ = jax.lax.scan(body, d, ctrl)
-        return Physics(d.qpos, d.qvel, d.ctrl)
+        (d, peak), _ = jax.lax.scan(body, (d, self._peak(d)), ctrl)
+        return Physics(d.qpos, d.qvel, d.ctrl, peak)
 
     def run_closed(self, mass, phys: Physics, steps: int, control) -> Physics:
         m, d = self.world(mass, phys)
 
-        def body(_, d):
+        def body(_, carry):
+            d, peak = carry
             u = control(Physics(d.qpos, d.qvel, d.ctrl))
-            return mjx.step(m, d.replace(ctrl=u))
+            d = mjx.step(m, d.replace(ctrl=u))
+            return d, self._fold(peak, d)
 
-        d = jax.lax.fori_loop(0, steps, body, d)
-        return Physics(d.qpos, d.qvel, d.ctrl)
+        d, peak = jax.lax.fori_loop(0, steps, body, (d, self._peak(d)))
+        return Physics(d.qpos, d.qvel, d.ctrl, peak)
 
 
 # ---- MJX's own arm quantities: the test oracle of vicjax.arm_model --------------------------

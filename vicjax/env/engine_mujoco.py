@@ -27,6 +27,7 @@ import threading
 from typing import ClassVar
 
 import jax
+import jax.numpy as jnp
 import mujoco
 import numpy as np
 from mujoco import rollout as mj_rollout
@@ -61,6 +62,7 @@ class HostWorlds:
                 f"this one has {full - 1 - self.nq - self.nv} more entries (activations, plugins)"
             )
         self.nstate = full
+        self.nsens = base.nsensordata
         self.cube = robot.cube_body
         self.ref_mass = float(base.body_mass[self.cube])
         self.ref_inertia = np.array(base.body_inertia[self.cube])
@@ -101,12 +103,14 @@ class HostWorlds:
                 key: (
                     np.zeros((n, self.nstate)),
                     np.empty((n, nstep, self.nstate)),
-                    np.empty((n, nstep, 0)),
+                    np.empty((n, nstep, self.nsens)),
                 )
             }
         return self._buffers[key]
 
     def step(self, mass, qpos, qvel, ctrl):
+        """(qpos, qvel) after the steps, and each sensor's largest reading over them where the
+        scene has sensors."""
         lead = np.shape(mass)
         n = int(np.prod(lead, dtype=np.int64))
         nstep = np.shape(ctrl)[-2]
@@ -126,7 +130,9 @@ class HostWorlds:
             last = states[:, -1]
             q = last[:, 1 : 1 + self.nq].astype(dtype_q)
             v = last[:, 1 + self.nq :].astype(dtype_v)
-        return q.reshape(*lead, self.nq), v.reshape(*lead, self.nv)
+            peak = sensors.max(axis=1).astype(dtype_q) if self.nsens else None
+        out = q.reshape(*lead, self.nq), v.reshape(*lead, self.nv)
+        return out if peak is None else (*out, peak.reshape(*lead, self.nsens))
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -147,14 +153,23 @@ class MujocoEngine:
             jax.ShapeDtypeStruct(phys.qpos.shape, phys.qpos.dtype),
             jax.ShapeDtypeStruct(phys.qvel.shape, phys.qvel.dtype),
         )
-        qpos, qvel = jax.pure_callback(
+        nsens = self.worlds.nsens
+        if nsens:
+            out += (jax.ShapeDtypeStruct((nsens,), phys.qpos.dtype),)
+        res = jax.pure_callback(
             self.worlds.step, out, mass, phys.qpos, phys.qvel, ctrl, vmap_method="broadcast_all"
         )
-        return Physics(qpos, qvel, ctrl[-1])
+        return Physics(res[0], res[1], ctrl[-1], res[2] if nsens else None)
 
     def run_closed(self, mass, phys: Physics, steps: int, control) -> Physics:
+        nsens = self.worlds.nsens
+
         def body(_, p):
             u = control(p)
-            return self.run(mass, p, u[None])
+            nxt = self.run(mass, p, u[None])
+            return nxt if not nsens else nxt._replace(sensed=jnp.maximum(p.sensed, nxt.sensed))
 
-        return jax.lax.fori_loop(0, steps, body, phys)
+        start = phys._replace(
+            sensed=jnp.full((nsens,), -jnp.inf, phys.qpos.dtype) if nsens else None
+        )
+        return jax.lax.fori_loop(0, steps, body, start)

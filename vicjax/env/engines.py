@@ -11,7 +11,10 @@ environment vmaps it; a batched engine sees the whole batch at once):
 - `run_closed(mass, phys, steps, control) -> Physics`: `steps` physics steps, each applying
   `control(phys)` computed from that step's own state (the torque law).
 
-`mass` is the world's cube mass (kg, traced): each engine gives every world its own. Engines:
+`mass` is the world's cube mass (kg, traced): each engine gives every world its own. Where the
+scene has sensors (a task's addition, e.g. the place task's touch sensor under the cube), the
+returned Physics carries each sensor's largest reading over the call's physics steps
+(`Physics.sensed`): a contact's peak lasts a few milliseconds, far less than a control period. Engines:
 "mjx" (`engine_mjx.MjxEngine`: MJX, everything in one XLA program, the GPU engine) and
 "mujoco" (`engine_mujoco.MujocoEngine`: C MuJoCo on the CPU's threads, called from inside the
 jitted program). Each is imported only when chosen, so a C MuJoCo run never loads MJX.

@@ -9,13 +9,15 @@ environment's step never tests its name.
 Each task class also declares what the configuration, the trainer and the comparison ask of it
 (`name` and `phase`, the env.task and env.phase it answers to; `judged_by`, the metrics a
 baseline is chosen by, in order; `runs_to_time_limit`; `comparison`, the baselines a sweep's
-members are judged against), so nothing outside this module tests a task's name. `TASK_CLASSES`
-is the one registry: a new task is its class and a line there.
+members are judged against), so nothing outside this module tests a task's name. `_REGISTRY`
+is the one registry: a new task is its class (in a module of its own, e.g. `vicjax.env.place`)
+and a line there.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import importlib
 from typing import ClassVar, NamedTuple
 
 import jax
@@ -66,6 +68,9 @@ class LiftTask:
     # the best constant) or "return" (`vicjax.compare`: constants, per-mass oracle, fixed, random)
     comparison: ClassVar[str] = "thesis"
 
+    # the task's own parts of the scene (`robot.load(additions=...)`); None: the scene as written
+    additions: ClassVar = None
+
     @classmethod
     def from_config(cls, cfg: EnvConfig):
         return cls(cfg.goal)
@@ -80,7 +85,7 @@ class LiftTask:
             goal = uniform(keys.goal, UPPER_LOW, UPPER_HIGH, dtype)
         return Start(qpos, q, goal, jnp.zeros((), dtype), cube[2])
 
-    def dropped(self, env: Rig, d: Physics, tcp, params: EnvParams):
+    def dropped(self, env: Rig, d: Physics, tcp, t, params: EnvParams):
         off = jnp.linalg.norm(d.qpos[env.robot.cube_qpos[:3]] - tcp)
         return ~(off <= params.drop_dist)
 
@@ -89,7 +94,27 @@ class LiftTask:
         return mass  # the arm carries the cube
 
     @staticmethod
-    def reward(diff, arrived, near, stiffness, params: EnvParams):
+    def setpoint(goal, t, params: EnvParams):
+        """The law's x_d at step t: the goal throughout."""
+        return goal
+
+    @staticmethod
+    def fingers(env: Rig, d: Physics, t) -> Physics:
+        """The world before step t's law: the fingers as they are."""
+        return d
+
+    @staticmethod
+    def contact(env: Rig, d: Physics, mass):
+        """N the task measures of contact over the step (none: 0)."""
+        return jnp.zeros((), d.qpos.dtype)
+
+    @staticmethod
+    def within(env: Rig, d: Physics, goal, diff, t, force_ok, params: EnvParams):
+        """Step t counts towards "held": the TCP within success_dist of x_d."""
+        return jnp.linalg.norm(diff) <= params.success_dist
+
+    @staticmethod
+    def reward(diff, arrived, near, stiffness, force, params: EnvParams):
         return thesis_reward(diff, arrived, params)
 
 
@@ -106,7 +131,7 @@ class PrecisionLiftTask(LiftTask):
     comparison: ClassVar[str] = "return"
 
     @staticmethod
-    def reward(diff, arrived, near, stiffness, params: EnvParams):
+    def reward(diff, arrived, near, stiffness, force, params: EnvParams):
         return precision_reward(diff, near, stiffness, params)
 
 
@@ -119,6 +144,11 @@ class ApproachTask:
     judged_by: ClassVar[tuple[str, ...]] = ("success", "held", "reward")
     runs_to_time_limit: ClassVar[bool] = False
     comparison: ClassVar[str] = "thesis"
+    additions: ClassVar = None
+    setpoint = staticmethod(LiftTask.setpoint)
+    fingers = staticmethod(LiftTask.fingers)
+    contact = staticmethod(LiftTask.contact)
+    within = staticmethod(LiftTask.within)
 
     @classmethod
     def from_config(cls, cfg: EnvConfig):
@@ -137,7 +167,7 @@ class ApproachTask:
         qpos = qpos.at[r.cube_qpos].set(jnp.concatenate([cube, jnp.array([1.0, 0, 0, 0], dtype)]))
         return Start(qpos, q, cube, jnp.asarray(r.finger_open, dtype), cube[2])
 
-    def dropped(self, env: Rig, d: Physics, tcp, params: EnvParams):
+    def dropped(self, env: Rig, d: Physics, tcp, t, params: EnvParams):
         return jnp.zeros((), bool)
 
     @staticmethod
@@ -145,7 +175,7 @@ class ApproachTask:
         return jnp.zeros_like(mass)  # the open gripper carries nothing
 
     @staticmethod
-    def reward(diff, arrived, near, stiffness, params: EnvParams):
+    def reward(diff, arrived, near, stiffness, force, params: EnvParams):
         return thesis_reward(diff, arrived, params)
 
 
@@ -175,21 +205,42 @@ def precision_reward(diff, near, stiffness, params: EnvParams):
     )
 
 
-TASK_CLASSES = (ApproachTask, LiftTask, PrecisionLiftTask)
-TASKS = tuple(dict.fromkeys(c.name for c in TASK_CLASSES))  # env.task's choices
+# The one registry of tasks: (env.phase, env.task) -> its class, or "module:Class" for a task
+# in a module of its own (imported when first asked for, as the engines are; such a module
+# builds on this one, which therefore cannot import it first).
+_REGISTRY = {
+    ("approach", "thesis"): ApproachTask,
+    ("lift", "thesis"): LiftTask,
+    ("lift", "precision"): PrecisionLiftTask,
+    ("lift", "place"): "vicjax.env.place:PlaceTask",
+}
+TASKS = tuple(dict.fromkeys(name for _, name in _REGISTRY))  # env.task's choices
+
+
+def _resolve(entry):
+    if isinstance(entry, str):
+        module, _, name = entry.partition(":")
+        return getattr(importlib.import_module(module), name)
+    return entry
+
+
+def task_classes() -> tuple:
+    """Every registered task class, in the registry's order."""
+    return tuple(_resolve(c) for c in _REGISTRY.values())
 
 
 def task_class(phase: str, task: str):
     """The task class for env.phase and env.task (ValueError naming the field otherwise)."""
-    for cls in TASK_CLASSES:
-        if (cls.phase, cls.name) == (phase, task):
-            return cls
+    if (phase, task) in _REGISTRY:
+        cls = _resolve(_REGISTRY[phase, task])
+        assert (cls.phase, cls.name) == (phase, task), (cls, phase, task)
+        return cls
     if task not in TASKS:
         raise ValueError(f"env.task must be one of {list(TASKS)}, got {task!r}")
-    phases = " or ".join(repr(c.phase) for c in TASK_CLASSES if c.name == task)
+    phases = " or ".join(repr(ph) for ph, name in _REGISTRY if name == task)
     raise ValueError(f"env.task = {task!r} needs env.phase = {phases}, got {phase!r}")
 
 
-def make_task(cfg: EnvConfig) -> LiftTask | PrecisionLiftTask | ApproachTask:
+def make_task(cfg: EnvConfig):
     """The task `cfg` asks for."""
     return task_class(cfg.phase, cfg.task).from_config(cfg)

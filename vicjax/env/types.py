@@ -42,6 +42,10 @@ class Physics(NamedTuple):
     qpos: jax.Array  # (nq,)
     qvel: jax.Array  # (nv,)
     ctrl: jax.Array  # (nu,) the controls last applied (the finger servos' targets among them)
+    # (nsensordata,) each of the scene's sensors at its largest over the engine's last call (a
+    # control period); None in a scene without sensors (a task adds them: `Task.additions`).
+    # An output only: no engine reads it to go on.
+    sensed: Any = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -182,6 +186,12 @@ class EnvParams(NamedTuple):
     # success_dist, minus stiffness_cost per step per kN/m of the mean translational K
     hold_bonus: float = 10.0
     stiffness_cost: float = 1.0
+    # The place task's (env.task = "place", `vicjax.env.place`): the set-down's setpoint lies
+    # place_depth below the cube's resting point; the table's push on the cube may exceed its
+    # weight by force_limit, and every N beyond costs force_cost per step
+    place_depth: float = 0.01  # m
+    force_limit: float = 20.0  # N
+    force_cost: float = 1.0  # per N per step
 
 
 class StepMetrics(NamedTuple):
@@ -193,10 +203,14 @@ class StepMetrics(NamedTuple):
     done: jax.Array  # bool: terminated or truncated at this step
     episode_return: jax.Array  # the episode's return up to and including this step
     episode_length: jax.Array  # its length in steps so far
-    # "held": within success_dist now and for the last hold_steps steps (read it at the end)
+    # "held": the task's `within` now and for the last hold_steps steps (read it at the end;
+    # the lifts: within success_dist of x_d)
     held: jax.Array = False
     overshoot: jax.Array = 0.0  # m, farthest the TCP went past the goal along start -> goal
     settle_steps: jax.Array = 0  # steps before the current run within success_dist began
+    # N, the largest contact force the task measures so far this episode (the place task: the
+    # table's push on the cube beyond its weight); 0 for a task that measures none
+    peak_force: jax.Array = 0.0
 
 
 class EnvState(NamedTuple):
@@ -224,6 +238,7 @@ class EnvState(NamedTuple):
     # m, the TCP's height at the episode's grasp (lift: where the cube was grasped; approach:
     # the cube's grasp point): the thesis code's box is relative to it (SPEC 2b)
     grasp_z: jax.Array = 0.0
+    peak_force: jax.Array = 0.0  # N, the task's contact force at its largest so far
 
 
 class Frame(NamedTuple):

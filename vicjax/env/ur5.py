@@ -93,7 +93,9 @@ class UR5Env(Environment):
         check_config(cfg)
         # the names first (each ValueError names its field), before the scene is loaded
         task, engine = make_task(cfg), engines.engine_class(cfg.engine)
-        rob = robot.load(cfg.interface, timestep=cfg.physics_dt, servo=cfg.servo)
+        rob = robot.load(
+            cfg.interface, timestep=cfg.physics_dt, servo=cfg.servo, additions=task.additions
+        )
         return cls(
             cfg=cfg, robot=rob, task=task, interface=make_interface(cfg), engine=engine.create(rob)
         )
@@ -117,10 +119,12 @@ class UR5Env(Environment):
         st = self.task.start(self, keys, cube, dtype)
         ctrl = jnp.zeros((r.mj_model.nu,), dtype).at[r.finger_act].set(st.finger_ctrl)
         ctrl = ctrl.at[r.arm_act].set(self.interface.arm_ctrl(st.q_arm))
-        d = Physics(qpos=st.qpos, qvel=jnp.zeros((r.mj_model.nv,), dtype), ctrl=ctrl)
+        nsens = r.mj_model.nsensordata
+        sensed = jnp.zeros((nsens,), dtype) if nsens else None  # the steps' structure
+        d = Physics(st.qpos, jnp.zeros((r.mj_model.nv,), dtype), ctrl, sensed)
         zeros3 = jnp.zeros((3,), dtype)
         t0 = jnp.zeros((), jnp.int32)
-        obs = self.observe(d, st.goal, zeros3, t0)
+        obs = self.observe(d, self.task.setpoint(st.goal, t0, params), zeros3, t0)
         false, zero = jnp.zeros((), bool), jnp.zeros((), dtype)
         to_goal = st.goal - kinematics.tcp_pose(st.q_arm)[0]
         heading = to_goal / jnp.maximum(jnp.linalg.norm(to_goal), 1e-6)
@@ -149,31 +153,39 @@ class UR5Env(Environment):
                 held=false,
                 overshoot=zero,
                 settle_steps=t0,
+                peak_force=zero,
             ),
             reached=false,
             streak=t0,
             overshoot=zero,
             heading=heading,
             grasp_z=st.grasp_z,
+            peak_force=zero,
         )
 
     def step_env(self, state: EnvState, action: jax.Array, params: EnvParams) -> EnvState:
         """One control period of one environment: the law, the physics substeps, reward and
         termination. No time limit and no reset (see `Environment.step`)."""
-        r = self.robot
+        r, task = self.robot, self.task
         action = jnp.clip(action, -1.0, 1.0)
-        d = self.interface.control(self, state, action, params)
+        # the task says where the law aims at this step (x_d) and what the fingers do
+        x_d = task.setpoint(state.goal, state.t, params)
+        now = state._replace(goal=x_d, data=task.fingers(self, state.data, state.t))
+        d = self.interface.control(self, now, action, params)
 
         diverged = ~(jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel)))
         diverged |= jnp.any(jnp.abs(d.qvel[r.arm_dof]) > MAX_JOINT_SPEED)
         p, _ = self.tcp(d)
-        diff = state.goal - p
-        dist = jnp.linalg.norm(diff)
-        dropped = ~diverged & self.task.dropped(self, d, p, params)
-        near = (dist <= params.success_dist) & ~dropped & ~diverged
+        diff = x_d - p
+        dropped = ~diverged & task.dropped(self, d, p, state.t, params)
+        force = jnp.where(diverged, 0.0, task.contact(self, d, state.mass))
+        peak_force = jnp.maximum(state.peak_force, force)
+        force_ok = peak_force <= params.force_limit
+        within = task.within(self, d, state.goal, diff, state.t, force_ok, params)
+        near = within & ~dropped & ~diverged
         arrived = near & ~state.reached  # the first entry: the thesis's bonus, once
         k = self.interface.stiffness(params.controller, action, params)
-        reward = jnp.where(diverged, 0.0, self.task.reward(diff, arrived, near, k, params))
+        reward = jnp.where(diverged, 0.0, task.reward(diff, arrived, near, k, force, params))
         terminated = (arrived & params.end_on_success) | dropped | diverged
         t = state.t + 1
         ret = state.ret + reward
@@ -182,7 +194,8 @@ class UR5Env(Environment):
         reached = state.reached | near
         overshoot = jnp.maximum(state.overshoot, past)
         # no NaN leaves the environment: a diverged state is reported, then reset by `step`
-        obs = jnp.where(diverged, 0.0, self.observe(d, state.goal, action, t))
+        x_next = task.setpoint(state.goal, t, params)  # what the next step's law aims at
+        obs = jnp.where(diverged, 0.0, self.observe(d, x_next, action, t))
         return state._replace(
             data=d,
             prev_action=action,
@@ -205,10 +218,12 @@ class UR5Env(Environment):
                 held=streak >= params.hold_steps,
                 overshoot=overshoot,
                 settle_steps=t - streak,
+                peak_force=peak_force,
             ),
             reached=reached,
             streak=streak,
             overshoot=overshoot,
+            peak_force=peak_force,
         )
 
     # ---- helpers (the arm's own facts live in vicjax.env.arm) ------------------------------
