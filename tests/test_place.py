@@ -133,3 +133,32 @@ def test_the_cube_is_left_on_the_table_and_held_means_placed(episode):
     broke = last.peak_force > p.force_limit
     assert broke[0] and broke[2] and not last.metrics.held[0] and not last.metrics.held[2]
     assert last.metrics.held[1]  # the soft 4 kg world: put down inside the limit, left there
+
+
+def test_both_engines_report_the_peak_of_a_period_alike():
+    """MJX and C MuJoCo return the same per-period peak of the touch sensor: a 2 kg cube
+    dropped from 2 mm onto the table, one period of 25 physics steps with the arm's servos
+    holding it far away. Catches an engine that returns the last step's reading instead of
+    the period's largest (the impact is over within the period: the last reads the weight),
+    and the sensor left out of one engine's output."""
+    from vicjax.env.engine_mjx import MjxEngine
+    from vicjax.env.engine_mujoco import MujocoEngine
+
+    r = robot.load("admittance", additions=place.PlaceTask.additions)
+    m = r.mj_model
+    qpos = np.array(m.qpos0, np.float32)
+    qpos[r.cube_qpos[:3]] = (0.45, 0.0, r.cube_half + 0.002)
+    ctrl = np.zeros(m.nu, np.float32)
+    ctrl[r.arm_act] = qpos[r.arm_qpos]  # the servos hold the arm where it is
+    phys = E.Physics(jnp.asarray(qpos), jnp.zeros(m.nv, jnp.float32), jnp.asarray(ctrl))
+    seq = jnp.tile(jnp.asarray(ctrl), (25, 1))
+    mass = jnp.float32(2.0)
+    out = {}
+    for cls in (MujocoEngine, MjxEngine):
+        eng = cls.create(r)
+        out[cls.name] = jax.jit(eng.run)(mass, phys, seq)
+    adr = robot.sensor_adr(r, place.TOUCH)
+    c, x = (float(out[k].sensed[adr]) for k in ("mujoco", "mjx"))
+    weight = 2.0 * dyn.GRAVITY
+    assert c > 1.5 * weight and x > 1.5 * weight  # the landing, not the rest
+    assert x == pytest.approx(c, rel=0.05)

@@ -3,27 +3,30 @@ hover above a target on the table, set down on it, released, and left there.
 
 Owns everything that is the task's own: its addition to the scene (a touch sensor under the
 cube, so the engines report the table's push on it), its episode (start, target, the law's
-setpoint and the fingers over the episode's four stages), its success and its reward terms.
+setpoint and the fingers over the episode's five stages), its success and its reward terms.
 It is registered by one line in `vicjax.env.tasks` and nothing else names it.
 
-Why stiffness must vary here. Hovering within success_dist of the point above the target with a
-cube of mass m needs K_z >= m g / success_dist (about 3.9 kN/m at 4 kg and 1 cm); setting it
-down with the setpoint place_depth below the resting point presses it into the table with
-K_z place_depth on top of its weight, and the table's push may exceed the weight by at most
-force_limit (at 1 cm and 20 N, K_z <= 2 kN/m), with the impact on arrival on top of that. No
-single K_z does both for a heavy cube.
+Why stiffness should vary here. Hovering within success_dist of the point above the target
+with a cube of mass m needs K_z >= m g / success_dist (about 3.9 kN/m at 4 kg and 1 cm). The
+set-down presses the cube into the table with K_z place_depth on top of its weight (the
+setpoint ends place_depth below the resting point, so the cube surely lands), and the table's
+push may exceed the weight by at most force_limit (at 1 cm and 20 N, K_z below about 2 kN/m),
+the landing's impact on top of that. No single K_z does both for a heavy cube.
 
-The episode's stages (fractions of env.episode_steps, `STAGES`):
+The episode's stages (fractions of env.episode_steps, `STAGES`; with 50 steps: 0-14, 15-29,
+30-34, 35-39, 40-49):
 1. hover: x_d CARRY above the target (the cube starts CARRY above a spawn point, grasped);
-2. set down: x_d place_depth below the resting point (the TCP at the cube's centre on the
-   table);
-3. release: the fingers open, x_d at the resting point;
-4. retreat: x_d RETREAT above the resting point, the fingers open.
+2. set down: x_d ramps down in equal steps to place_depth below the resting point (the TCP at
+   the cube's centre on the table), a few cm/s, so that the landing is a touch and not a drop;
+3. press: x_d stays there;
+4. release: the fingers open, x_d at the resting point;
+5. retreat: x_d RETREAT above the resting point, the fingers open.
 A step counts towards "held" (`within`) in the hover when the TCP is within success_dist of x_d,
-and from the set-down on when the cube rests on the table (its height within REST_TOL of
-resting, so a bounce breaks it) within success_dist of the target in x and y, and the table's
-push has never exceeded the weight by more than force_limit. Held at the end is therefore: put
-down gently, in place, let go, and left there for the last hold_steps steps.
+and from the set-down on when the cube rests on the table (its centre within REST_TOL of its
+resting height, so a bounce breaks it) within success_dist of the target in x and y, and the
+table's push has never exceeded the weight by more than force_limit. Held at the end is
+therefore: put down gently, in place, let go, and left there for the last hold_steps steps.
+The target is drawn in the cube's spawn box every episode (env.goal is not read).
 """
 
 from __future__ import annotations
