@@ -171,6 +171,7 @@ def test_a_bad_keyword_raises_naming_the_field(make, field):
     [
         ("Lift-v0", "experiments/thesis/lift_vic_1_4kg.toml"),
         ("PrecisionLift-v0", "experiments/precision_lift/torque_vic.toml"),
+        ("Place-v0", "experiments/place/torque_vic.toml"),
         ("Approach-v0", "experiments/thesis/approach_vic_1_4kg.toml"),
     ],
 )

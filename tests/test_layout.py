@@ -70,7 +70,8 @@ def test_only_the_adapters_import_other_libraries():
 
 
 @pytest.mark.parametrize(
-    "name", ["env/ur5", "env/tasks", "env/interfaces", "env/arm", "env/types", "env/batched"]
+    "name",
+    ["env/ur5", "env/tasks", "env/place", "env/interfaces", "env/arm", "env/types", "env/batched"],
 )
 def test_only_the_engines_touch_a_physics_engine(name):
     """The engine is a strategy chosen by name in `env/engines.py`: the environment, its tasks
@@ -85,7 +86,9 @@ def test_only_the_engines_touch_a_physics_engine(name):
         assert not names & {"mjx", "mujoco"}
 
 
-@pytest.mark.parametrize("name", ["env/tasks", "env/interfaces", "env/arm", "env/types"])
+@pytest.mark.parametrize(
+    "name", ["env/tasks", "env/place", "env/interfaces", "env/arm", "env/types"]
+)
 def test_the_environments_parts_never_import_the_environment(name):
     """Tasks and interfaces read the arm through `vicjax.env.arm` and are typed by its `Rig`,
     so `vicjax.env.ur5` (which builds them) is imported by none of them, not even for type

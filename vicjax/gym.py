@@ -17,7 +17,8 @@ Gymnasium users run on a CPU.
 
 Ids: `vicjax/Lift-v0` (the thesis's lift: experiments/thesis/lift_vic_1_4kg.toml),
 `vicjax/PrecisionLift-v0` (the precision lift as its REPORT kept it:
-experiments/precision_lift/torque_vic.toml) and `vicjax/Approach-v0` (the thesis's approach:
+experiments/precision_lift/torque_vic.toml), `vicjax/Place-v0` (the place task:
+experiments/place/torque_vic.toml) and `vicjax/Approach-v0` (the thesis's approach:
 experiments/thesis/approach_vic_1_4kg.toml). Every `[env]` field is a keyword (`engine="mjx"`,
 `mass_range=(4.0, 4.0)`, `obs="rich"`, ...), validated by the config's own rules: a wrong
 keyword or value raises `vicjax.config.ConfigError` (a ValueError) naming the field.
@@ -73,6 +74,13 @@ PRESETS: dict[str, dict[str, Any]] = {
         success_dist=0.01, end_on_success=False, hold_steps=10, hold_bonus=10.0,
         stiffness_cost=1.0,
     ),
+    "Place-v0": dict(
+        phase="lift", task="place", controller="vic", interface="torque", obs="rich_error",
+        goal="random", control_dt=0.1, physics_dt=0.002, episode_steps=50,
+        mass_range=(1.0, 4.0), k_range=(0.0, 8000.0), k_fixed=4000.0, k_rot=50.0, xi=0.2,
+        success_dist=0.01, end_on_success=False, hold_steps=10, hold_bonus=10.0,
+        stiffness_cost=1.0, place_depth=0.01, force_limit=20.0, force_cost=1.0,
+    ),
     "Approach-v0": dict(
         phase="approach", controller="vic", interface="admittance", obs="thesis",
         goal="thesis", control_dt=0.5, success_dist=0.025, axis_tol=0.005,
@@ -81,7 +89,10 @@ PRESETS: dict[str, dict[str, Any]] = {
     ),
 }  # fmt: skip
 NAMESPACE = "vicjax"
-INFO_KEYS = ("mass", "held", "success", "dropped", "diverged", "episode_return", "episode_length")
+INFO_KEYS = (
+    "mass", "held", "success", "dropped", "diverged", "episode_return", "episode_length",
+    "peak_force",  # N, the task's contact force at its largest (the place task's push; else 0)
+)  # fmt: skip
 
 
 def settings(preset: str, num_envs: int, kwargs: dict[str, Any]) -> vcfg.Config:
@@ -114,10 +125,7 @@ def _outputs(env: vic_env.UR5Env, s, action, params):
     final observation, the per-episode info and the stiffness the action chose."""
     m = s.metrics
     k = env.interface.stiffness(params.controller, jnp.clip(action, -1.0, 1.0), params)
-    info = dict(
-        mass=m.mass, held=m.held, success=m.success, dropped=m.dropped, diverged=m.diverged,
-        episode_return=m.episode_return, episode_length=m.episode_length,
-    )  # fmt: skip
+    info = {key: getattr(m, key) for key in INFO_KEYS}
     return dict(
         obs=s.obs, reward=s.reward, terminated=s.terminated, truncated=s.truncated,
         final_obs=s.final_obs, info=info, stiffness=k,

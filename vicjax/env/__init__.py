@@ -26,6 +26,7 @@ from vicjax.env.interfaces import (
     TorqueInterface,
     make_interface,
 )
+from vicjax.env.place import PlaceTask
 from vicjax.env.tasks import (
     CUBE_SPAWN_HIGH,
     CUBE_SPAWN_LOW,
@@ -93,6 +94,7 @@ __all__ = [
     "Frame",
     "LiftTask",
     "Physics",
+    "PlaceTask",
     "PrecisionLiftTask",
     "Start",
     "StepMetrics",
