@@ -14,8 +14,8 @@ environment vmaps it; a batched engine sees the whole batch at once):
 `mass` is the world's cube mass (kg, traced): each engine gives every world its own. Where the
 scene has sensors (a task's addition, e.g. the place task's touch sensor under the cube), the
 returned Physics carries each sensor's largest reading over the call's physics steps
-(`Physics.sensed`): a contact's peak lasts a few milliseconds, far less than a control period. Engines:
-"mjx" (`engine_mjx.MjxEngine`: MJX, everything in one XLA program, the GPU engine) and
+(`Physics.sensed`): a contact's peak lasts a few milliseconds, far less than a control period.
+Engines: "mjx" (`engine_mjx.MjxEngine`: MJX, everything in one XLA program, the GPU engine) and
 "mujoco" (`engine_mujoco.MujocoEngine`: C MuJoCo on the CPU's threads, called from inside the
 jitted program). Each is imported only when chosen, so a C MuJoCo run never loads MJX.
 
