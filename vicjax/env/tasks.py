@@ -53,8 +53,38 @@ class Start(NamedTuple):
     grasp_z: jax.Array  # m, the TCP's height at the grasp (EnvState.grasp_z)
 
 
+class TaskHooks:
+    """What a task may change of an episode beyond its start and reward, as the lifts and the
+    approach have it: the scene as written, x_d = the goal throughout, the fingers left alone,
+    no contact measured, "held" within success_dist of x_d. A task overrides what is its own
+    (`vicjax.env.place`)."""
+
+    # the task's own parts of the scene (`robot.load(additions=...)`); None: the scene as written
+    additions: ClassVar = None
+
+    @staticmethod
+    def setpoint(goal, t, params: EnvParams):
+        """The law's x_d at step t: the goal throughout."""
+        return goal
+
+    @staticmethod
+    def fingers(env: Rig, d: Physics, t) -> Physics:
+        """The world before step t's law: the fingers as they are."""
+        return d
+
+    @staticmethod
+    def contact(env: Rig, d: Physics, mass):
+        """N the task measures of contact over the step (none: 0)."""
+        return jnp.zeros((), d.qpos.dtype)
+
+    @staticmethod
+    def within(env: Rig, d: Physics, goal, diff, t, force_ok, params: EnvParams):
+        """Step t counts towards "held": the TCP within success_dist of x_d."""
+        return jnp.linalg.norm(diff) <= params.success_dist
+
+
 @dataclasses.dataclass(frozen=True, eq=False)
-class LiftTask:
+class LiftTask(TaskHooks):
     """The cube starts grasped on the table; the goal is above it (thesis-fixed or random)."""
 
     goal_mode: str
@@ -67,9 +97,6 @@ class LiftTask:
     # a sweep's baselines (train.baselines): "thesis" (`judging.baselines`: random, exploring,
     # the best constant) or "return" (`vicjax.compare`: constants, per-mass oracle, fixed, random)
     comparison: ClassVar[str] = "thesis"
-
-    # the task's own parts of the scene (`robot.load(additions=...)`); None: the scene as written
-    additions: ClassVar = None
 
     @classmethod
     def from_config(cls, cfg: EnvConfig):
@@ -94,26 +121,6 @@ class LiftTask:
         return mass  # the arm carries the cube
 
     @staticmethod
-    def setpoint(goal, t, params: EnvParams):
-        """The law's x_d at step t: the goal throughout."""
-        return goal
-
-    @staticmethod
-    def fingers(env: Rig, d: Physics, t) -> Physics:
-        """The world before step t's law: the fingers as they are."""
-        return d
-
-    @staticmethod
-    def contact(env: Rig, d: Physics, mass):
-        """N the task measures of contact over the step (none: 0)."""
-        return jnp.zeros((), d.qpos.dtype)
-
-    @staticmethod
-    def within(env: Rig, d: Physics, goal, diff, t, force_ok, params: EnvParams):
-        """Step t counts towards "held": the TCP within success_dist of x_d."""
-        return jnp.linalg.norm(diff) <= params.success_dist
-
-    @staticmethod
     def reward(diff, arrived, near, stiffness, force, params: EnvParams):
         return thesis_reward(diff, arrived, params)
 
@@ -136,7 +143,7 @@ class PrecisionLiftTask(LiftTask):
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
-class ApproachTask:
+class ApproachTask(TaskHooks):
     """The open gripper starts above the table; the goal is the cube's grasp point."""
 
     name: ClassVar[str] = "thesis"
@@ -144,11 +151,6 @@ class ApproachTask:
     judged_by: ClassVar[tuple[str, ...]] = ("success", "held", "reward")
     runs_to_time_limit: ClassVar[bool] = False
     comparison: ClassVar[str] = "thesis"
-    additions: ClassVar = None
-    setpoint = staticmethod(LiftTask.setpoint)
-    fingers = staticmethod(LiftTask.fingers)
-    contact = staticmethod(LiftTask.contact)
-    within = staticmethod(LiftTask.within)
 
     @classmethod
     def from_config(cls, cfg: EnvConfig):
