@@ -7,7 +7,8 @@
 #   bash benchmarks/gpu_session.sh cache         # time to 95% twice: what the compile cache saves
 #   bash benchmarks/gpu_session.sh code-study    # the thesis-code study (issue 12), resumable:
 #                                                # run again until its summary has every member
-#   bash benchmarks/gpu_session.sh precision     # the precision-lift study (issue 13), resumable
+#   bash benchmarks/gpu_session.sh precision     # the precision study's kept program on MJX
+#                                                # (issue 35 part 4), resumable on a warm machine
 #   bash benchmarks/gpu_session.sh lift-video    # train lift_vic, evaluate it, render its GIF,
 #                                                # then training throughput at 4096 envs
 #   bash benchmarks/gpu_session.sh law-switch    # issue 20: the arm model's law inputs against
@@ -73,15 +74,24 @@ study)
         --out /tmp/thesis_study 2>&1 | quiet | tee "$out/study.log" | tail -40
     tar -czf "$out/thesis_study.tar.gz" -C /tmp thesis_study
     ;;
-code-study | precision)
+code-study)
     # a resumable study: its folder under results/ travels with the working tree, so the
     # next call goes on with the programs not yet done
-    # (MJX's studies: the CPU engine's own go to results/precision_lift, thesis_code_study)
-    name=$([ "$1" = precision ] && echo precision_lift_mjx || echo thesis_code_study_mjx)
-    config=$([ "$1" = precision ] && echo precision_lift_study || echo thesis_code_study)
-    timeout "${2:-540}" python3 -m vicjax.sweep --config "experiments/$config.toml" \
-        --out "results/$name" --resume 2>&1 | quiet | tee -a "$out/$name.log" | tail -40
-    tar -czf "$out/$name.tar.gz" "results/$name"
+    timeout "${2:-540}" python3 -m vicjax.sweep --config experiments/thesis_code_study.toml \
+        --out results/thesis_code_study_mjx --resume 2>&1 | quiet \
+        | tee -a "$out/thesis_code_study_mjx.log" | tail -40
+    tar -czf "$out/thesis_code_study_mjx.tar.gz" results/thesis_code_study_mjx
+    ;;
+precision)
+    # the precision study's kept program (torque vic, rich_error, 5 seeds) in MJX, as it ran
+    # on 2026-12-22 (results/precision_lift_mjx): the study lives in /tmp, which a warm
+    # machine keeps between calls, and only its small files come back (the partial
+    # TrainState, replay buffers included, is 160 MB); call again until summary.csv is written
+    [ -d results/precision_lift_mjx/partial ] && mv results/precision_lift_mjx /tmp/plm
+    timeout "${2:-540}" python3 -m vicjax.sweep \
+        --config results/precision_lift/try_error_obs/config.toml --set 'env.engine="mjx"' \
+        --out /tmp/plm --resume 2>&1 | quiet | tee -a "$out/precision_lift_mjx.log" | tail -40
+    tar -czf "$out/precision_lift_mjx.tar.gz" --exclude=partial -C /tmp plm
     ;;
 precision-torque)
     # the precision study's torque vic members alone (5 seeds, 200 iterations), for a short call

@@ -246,7 +246,8 @@ def test_evaluate_judges_the_policy_in_the_other_engine(smoke_run, tmp_path, cap
     same there (the engines agree, tests/test_engines.py), so every paired difference's CI
     holds 0 and the final distances agree to a millimetre. Catches an evaluation on the
     training's engine under the other's name, episodes drawn differently per engine (the
-    masses would differ: side_by_side refuses), and a wrong pairing of the two."""
+    masses would differ: side_by_side refuses), and a wrong pairing of the two; with
+    `--no-sim-to-sim`, the asked engine's judging alone."""
     from vicjax import evaluate
 
     out, _ = smoke_run
@@ -268,6 +269,16 @@ def test_evaluate_judges_the_policy_in_the_other_engine(smoke_run, tmp_path, cap
     assert "| mjx | all |" in printed
     own = json.loads((out / "eval.json").read_text())
     assert both["settings"]["mujoco"]["success"] == own["success_rate"]
+    # --no-sim-to-sim: the asked engine alone (its programs are the ones above), the same
+    # judging there; catches the flag ignored or skipping the asked engine instead of the home
+    alone = tmp_path / "mjx_alone"
+    assert evaluate.main([*args[:-2], str(alone), "--no-baselines", "--no-sim-to-sim"]) == 0
+    assert "| mjx | all |" not in capsys.readouterr().out
+    assert not (alone / "sim_to_sim.json").exists()
+    ev2 = json.loads((alone / "eval.json").read_text())
+    assert ev2["engine"] == "mjx"
+    for k in ("success_rate", "held_rate", "final_distance_m", "episode_reward"):
+        assert ev2[k] == ev[k], k
 
 
 def test_evaluate_video_renders_the_evaluated_episodes(smoke_run, tmp_path):

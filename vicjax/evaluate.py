@@ -16,6 +16,8 @@ evaluation runs on that engine, on the same episodes (masses, starts, goals: the
 from the run's seed, whatever the engine), `eval.json` names the engine, and `sim_to_sim.json`
 puts both engines side by side on those episodes (success, held, final error per axis, per
 mass bin, and the paired difference with its 95% CI), also printed as a table.
+`--no-sim-to-sim` leaves the home engine out (an MJX-trained policy judged in C MuJoCo on a
+CPU, where MJX's own 1024 episodes would take hours).
 
 `--set env.key=value` (repeatable, TOML values) judges the policy on other episodes than it
 trained on: exact masses (`env.mass_range=[4.0,4.0]`), masses outside training, another goal,
@@ -79,11 +81,18 @@ def main(argv=None) -> int:
         default=None,
         help="random and best-constant baselines on the same episodes (default: train.baselines)",
     )
+    ap.add_argument(
+        "--sim-to-sim",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="with --engine, the same episodes in the engine it trained in too (default: on)",
+    )
     args = ap.parse_args(argv)
     try:
         judged = evaluation.judge(
             args.run_dir, checkpoint=args.checkpoint, overrides=args.set, engine=args.engine,
             episodes=args.episodes, constant=args.constant, baselines=args.baselines,
+            sim_to_sim=args.sim_to_sim,
         )  # fmt: skip
     except (vcfg.ConfigError, ckpt.CheckpointError) as err:
         print(f"error: {err}", file=sys.stderr)

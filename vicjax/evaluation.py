@@ -55,11 +55,14 @@ def judge(
     episodes: int | None = None,
     constant: list[float] | None = None,
     baselines: bool | None = None,
+    sim_to_sim: bool = True,
 ) -> Judged:
     """The run's policy (or `constant`, one action or one per axis in [-1, 1]) on its
     evaluation episodes, in `engine` (default: the one it trained in), under `overrides`
     (`env.KEY=VALUE`); with the random and best-constant baselines where `baselines` (default
-    the run's `train.baselines`)."""
+    the run's `train.baselines`). `sim_to_sim=False` skips the same episodes in the engine it
+    trained in (an MJX-trained policy judged in C MuJoCo on a CPU, where MJX's own judging
+    would cost hours; its GPU judging, on the same episodes, stands beside it instead)."""
     if episodes is not None and episodes < 1:
         raise vcfg.ConfigError(f"--episodes must be >= 1, got {episodes}")
     c = constant
@@ -87,7 +90,7 @@ def judge(
     result["policy"] = "learned" if action is None else {"constant_action": action.tolist()}
     result["judged_with"] = list(overrides)
     both = None
-    if cfg.env.engine != trained.env.engine:
+    if sim_to_sim and cfg.env.engine != trained.env.engine:
         # the same episodes in the engine it trained in (any override kept)
         home = vcfg.with_values(cfg, {"env.engine": trained.env.engine})
         own = programs.for_run(home.spec())
