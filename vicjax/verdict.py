@@ -59,14 +59,19 @@ def member_dirs(study: Path, extra: list[Path]) -> list[Path]:
     return dirs
 
 
-def judge_members(dirs: list[Path], test: compare.Episodes, mass: np.ndarray) -> list[dict]:
-    """Each member's greedy policy on the test episodes: its per-episode outcomes and seed."""
+def judge_members(
+    dirs: list[Path], test: compare.Episodes, mass: np.ndarray, overrides: dict | None = None
+) -> list[dict]:
+    """Each member's greedy policy on the test episodes: its per-episode outcomes and seed.
+    `overrides` ({"env.key": value}) are the test's own settings of the episodes (other
+    masses, another goal), applied to each member's config as to the test's."""
     out = []
     for d in dirs:
         r = runner.restore(d)
         # judged in the test's engine and batch: the rest of its task must be the study's
         cfg = vcfg.with_values(r.config, {"env.num_envs": test.progs.spec.num_envs,
-                                          "env.engine": test.progs.spec.env.engine})  # fmt: skip
+                                          "env.engine": test.progs.spec.env.engine,
+                                          **(overrides or {})})  # fmt: skip
         if cfg.spec() != test.progs.spec:
             raise SystemExit(f"{d}: its task is not the study's (another spec)")
         hyper = cfg.hyper()
