@@ -24,12 +24,11 @@ import argparse
 import json
 import sys
 import time
-from datetime import date
 from pathlib import Path
 
-import jax
 import mujoco
 import numpy as np
+from _report import write_json
 
 from vicjax import config as vcfg
 from vicjax import verdict
@@ -75,7 +74,7 @@ def run_case(cfg, dirs, case: dict, n: int, bases: dict) -> dict:
         "baselines": {
             k: {m: float(np.mean(v[m])) for m in ("reward", "held", "success")}
             for k, v in base.items()
-        },  # fmt: skip
+        },
         "learned": s["learned"],
         "over_seeds": s["over_seeds"],
         "members": [
@@ -86,7 +85,7 @@ def run_case(cfg, dirs, case: dict, n: int, bases: dict) -> dict:
                 "gain": {b: {m: p["gain"][b][m]["all"] for m in ("reward", "held")} for b in base},
             }
             for p in s["members"]
-        ],  # fmt: skip
+        ],
     }
 
 
@@ -145,18 +144,15 @@ def main(argv=None) -> int:
     res = {
         "command": "python benchmarks/generalisation.py "
         + " ".join(argv if argv is not None else sys.argv[1:]),
-        "date": date.today().isoformat(),
         "engine": cfg.env.engine,
-        "device": str(jax.devices()[0].device_kind),
-        "versions": {"jax": jax.__version__, "mujoco": mujoco.__version__},
+        "mujoco": mujoco.__version__,
         "episodes": args.episodes,
         "members": len(dirs),
         "baseline_stiffness_n_per_m": {k: v.tolist() for k, v in bases.items()},
         "cases": cases,
         "seconds": time.perf_counter() - t0,
     }
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "generalisation.json").write_text(json.dumps(res, indent=1) + "\n")
+    write_json(out / "generalisation.json", **res)
     md = table(res)
     (out / "generalisation.md").write_text(md + "\n")
     print(md)

@@ -87,7 +87,6 @@ precision)
     # on 2026-12-22 (results/precision_lift_mjx): the study lives in /tmp, which a warm
     # machine keeps between calls, and only its small files come back (the partial
     # TrainState, replay buffers included, is 160 MB); call again until summary.csv is written
-    [ -d results/precision_lift_mjx/partial ] && mv results/precision_lift_mjx /tmp/plm
     timeout "${2:-540}" python3 -m vicjax.sweep \
         --config results/precision_lift/try_error_obs/config.toml --set 'env.engine="mjx"' \
         --out /tmp/plm --resume 2>&1 | quiet | tee -a "$out/precision_lift_mjx.log" | tail -40
