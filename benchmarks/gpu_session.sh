@@ -9,6 +9,8 @@
 #                                                # run again until its summary has every member
 #   bash benchmarks/gpu_session.sh precision     # the precision study's kept program on MJX
 #                                                # (issue 35 part 4), resumable on a warm machine
+#   bash benchmarks/gpu_session.sh precision-seeds  # issue 32: the kept program's seeds 5-9 on
+#                                                # the host's CPU threads (C engine), resumable
 #   bash benchmarks/gpu_session.sh lift-video    # train lift_vic, evaluate it, render its GIF,
 #                                                # then training throughput at 4096 envs
 #   bash benchmarks/gpu_session.sh law-switch    # issue 20: the arm model's law inputs against
@@ -92,6 +94,15 @@ precision)
         --out /tmp/plm --resume 2>&1 | quiet | tee -a "$out/precision_lift_mjx.log" | tail -40
     tar -czf "$out/precision_lift_mjx.tar.gz" --exclude=partial -C /tmp plm
     ;;
+precision-seeds)
+    # the C engine and CPU JAX as the study ran, on the host's 16 threads (480 s of training on
+    # 2026-12-22): the first call stops before the judging, the next one finishes it
+    JAX_PLATFORMS=cpu timeout "${2:-540}" python3 -m vicjax.sweep \
+        --config results/precision_lift/try_error_obs/config.toml \
+        --set 'sweep.seeds=[5,6,7,8,9]' --set train.baselines=false --out /tmp/pls --resume \
+        2>&1 | quiet | tee -a "$out/seeds59.log" | tail -30
+    tar -czf "$out/seeds59.tar.gz" --exclude=partial -C /tmp pls
+    ;;
 precision-torque)
     # the precision study's torque vic members alone (5 seeds, 200 iterations), for a short call
     timeout "${2:-330}" python3 -m vicjax.sweep --config experiments/precision_lift_study.toml \
@@ -104,13 +115,19 @@ precision-torque)
 perf)
     timeout 150 python3 benchmarks/sweep_scaling.py --out "$out/sweep_scaling.json" 2>&1 \
         | quiet | tee "$out/sweep_scaling.log"
-    timeout 150 python3 benchmarks/train_throughput.py --envs 4096 16384 \
-        --out "$out/train_throughput.json" 2>&1 | quiet | tee "$out/train_throughput.log"
+    # 16384 worlds alone: it took 120 s with its 90 s of compile on an H100 (2026-12-22)
+    for n in 4096 16384; do
+        timeout 330 python3 benchmarks/train_throughput.py --envs $n \
+            --out "$out/train_throughput_$n.json" 2>&1 | quiet | tee "$out/train_throughput_$n.log"
+    done
     timeout 240 python3 benchmarks/time_to_success.py --out "$out/time_to_success.json" 2>&1 \
         | quiet | tee "$out/time_to_success.log"
     # issue 15: where the admittance env's time goes, against raw mjx.step on the same motion
-    timeout 200 python3 benchmarks/admittance_profile.py --envs 4096 \
-        --law thesis_text thesis_code --out "$out/admittance_profile.json" 2>&1 | quiet
+    # one law a call's part: each takes 150-200 s on an H100 (2026-12-22)
+    for law in thesis_text thesis_code; do
+        timeout 300 python3 benchmarks/admittance_profile.py --envs 4096 --law $law \
+            --out "$out/admittance_profile_$law.json" 2>&1 | quiet
+    done
     ;;
 peers)
     # the judge's baselines once (in MJX, on the judge's 1024 episodes), then each run asked
