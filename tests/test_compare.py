@@ -216,3 +216,41 @@ def test_verdict_ladder_and_seed_summary_keep_their_order_and_pairing():
     assert g["schedule_oracle"]["reward"]["mean"] == pytest.approx(-0.75, abs=0.3)
     assert g["constant"]["seeds_above"] == 4 and g["schedule_oracle"]["seeds_above"] == 0
     assert [m["seed"] for m in s["members"]] == [0, 1, 2, 3]
+
+
+def test_verdict_stiffness_by_mass_bins_each_seed_and_the_oracles(tmp_path):
+    """The verdict's learned-K-against-mass table: each seed's mean K per oracle bin from its
+    episodes' mean K, the constant oracle's K and the schedule oracle's mean over its segments.
+    Catches episodes put in the neighbouring bin, seeds pooled into one line, a schedule read
+    by its first segment instead of its time mean, and steps after an episode's end counted in
+    its mean K."""
+    from types import SimpleNamespace
+
+    from vicjax import plots, verdict
+
+    rng = np.random.default_rng(1)
+    mass = rng.uniform(1.0, 3.0, 300)
+    edges = [1.0, 2.0, 3.0]
+    members = [{"seed": s, "outcomes": {"k_mean": np.stack([100.0 * s + 1000.0 * mass] * 3, 1)}}
+               for s in (5, 6)]  # fmt: skip
+    chosen = {"constant_oracle/0": {"stiffness_n_per_m": [[1.0, 2.0, 3.0]]},
+              "constant_oracle/1": {"stiffness_n_per_m": [[4.0, 5.0, 6.0]]},
+              "schedule_oracle/0": {"stiffness_n_per_m": [[0.0] * 3, [2.0, 4.0, 6.0]]},
+              "schedule_oracle/1": {"stiffness_n_per_m": [[8.0] * 3, [8.0] * 3]}}  # fmt: skip
+    d = verdict.stiffness_by_mass(members, chosen, mass, edges)
+    assert d["mass_kg"] == [[1.0, 2.0], [2.0, 3.0]]
+    for s in (5, 6):
+        for b, (lo, hi) in enumerate(d["mass_kg"]):
+            sel = (mass >= lo) & (mass < hi)
+            want = 100.0 * s + 1000.0 * mass[sel].mean()
+            np.testing.assert_allclose(d["seeds"][str(s)][b], [want] * 3)
+    assert d["constant_oracle"] == [[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]]
+    assert d["schedule_oracle"] == [[1.0, 2.0, 3.0], [8.0, 8.0, 8.0]]
+    assert plots.verdict_stiffness(d, tmp_path / "k.png").stat().st_size > 0
+
+    # mean_stiffness: episode 0 lives 2 of 3 steps, episode 1 all 3
+    k = np.array([[[10.0] * 3, [1.0] * 3], [[20.0] * 3, [2.0] * 3], [[900.0] * 3, [3.0] * 3]])
+    live = np.array([[1, 1], [1, 1], [0, 1]], bool)
+    ev = SimpleNamespace(live=live, frames=SimpleNamespace(stiffness=k))
+    np.testing.assert_allclose(compare.mean_stiffness([ev, ev], 3), [[15.0] * 3, [2.0] * 3,
+                                                                      [15.0] * 3])  # fmt: skip

@@ -290,6 +290,17 @@ def outcomes(evs, n: int | None = None) -> dict[str, np.ndarray]:
     return {k: v[:n] for k, v in out.items()}
 
 
+def mean_stiffness(evs, n: int | None = None) -> np.ndarray:
+    """(n, 3) each episode's stiffness (N/m per axis) averaged over the steps of its first
+    episode, from evaluation rounds (`rollouts.rounds`), concatenated, the first `n` kept."""
+    ks = []
+    for ev in evs:
+        live = np.asarray(ev.live, np.float64)  # (T, B)
+        k = np.asarray(ev.frames.stiffness, np.float64)  # (T, B, 3)
+        ks.append((k * live[..., None]).sum(0) / np.maximum(live.sum(0), 1.0)[:, None])
+    return np.concatenate(ks)[:n]
+
+
 @dataclasses.dataclass(frozen=True)
 class Episodes:
     """A set of episodes a schedule is scored on: one run's programs, their Hyper (the mass

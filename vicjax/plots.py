@@ -204,3 +204,31 @@ def comparison_stiffness(comparison: dict, variants: dict, path: Path, period: f
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
+
+
+def verdict_stiffness(data: dict, path: Path) -> Path:
+    """stiffness_by_mass.png of a verdict (`vicjax.verdict.stiffness_by_mass`): per axis, each
+    seed's learned mean K against the mass bin's centre, the searched constant oracle's K and
+    the schedule oracle's mean K over the episode."""
+    plt = _plt()
+    centre = np.mean(data["mass_kg"], axis=1)
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.6), sharex=True)
+    for a, (ax, name) in enumerate(zip(axes, ("K_x", "K_y", "K_z"), strict=True)):
+        for i, ks in enumerate(data["seeds"].values()):
+            y = [np.nan if k is None else k[a] for k in ks]
+            ax.plot(centre, y, color="tab:blue", lw=0.8, alpha=0.6,
+                    label="learned, one line a seed" if i == 0 else None)  # fmt: skip
+        ax.plot(centre, [k[a] for k in data["constant_oracle"]], "k-o", ms=3,
+                label="searched constant oracle")  # fmt: skip
+        ax.plot(centre, [k[a] for k in data["schedule_oracle"]], "--s", color="tab:red", ms=3,
+                label="searched schedule oracle (mean over time)")  # fmt: skip
+        ax.set_title(name, fontsize=9)
+        ax.set_xlabel("cube mass (kg)")
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("mean stiffness over the episode (N/m)")
+    axes[0].legend(fontsize=7)
+    fig.suptitle(f"Learned stiffness against the mass ({len(data['seeds'])} seeds, test episodes)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

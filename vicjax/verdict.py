@@ -32,7 +32,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from vicjax import compare, programs, rollouts, runner
+from vicjax import compare, plots, programs, rollouts, runner
 from vicjax import config as vcfg
 from vicjax.env import ENGINES
 
@@ -75,9 +75,8 @@ def judge_members(
         if cfg.spec() != test.progs.spec:
             raise SystemExit(f"{d}: its task is not the study's (another spec)")
         hyper = cfg.hyper()
-        own = compare.outcomes(
-            rollouts.rounds(test.progs, r.actor, hyper, test.key, test.n), test.n
-        )
+        evs = rollouts.rounds(test.progs, r.actor, hyper, test.key, test.n)
+        own = compare.outcomes(evs, test.n) | {"k_mean": compare.mean_stiffness(evs, test.n)}
         if not np.array_equal(own["mass"], mass):
             raise RuntimeError(f"{d} was judged on other episodes than the baselines")
         out.append({"dir": d, "seed": r.config.train.seed, "outcomes": own})
@@ -114,6 +113,28 @@ def summary(members: list[dict], baselines: dict, mass: np.ndarray) -> dict:
         )
     learned = {k: compare.over_seeds([p["learned"][k] for p in per]) for k in ("reward", "held")}
     return {"members": per, "over_seeds": over, "learned": learned}
+
+
+def stiffness_by_mass(members: list[dict], chosen: dict, mass: np.ndarray, edges) -> dict:
+    """The learned K against the mass for every seed, beside the searched oracles' (issue 32's
+    report): per oracle bin of `edges` (kg), each member's mean over the bin's test episodes of
+    its per-episode mean K (N/m per axis), the constant oracle's K and the schedule oracle's
+    mean over its equal segments (its mean over the episode's time)."""
+    edges = np.asarray(edges, np.float64)
+    fine = np.clip(np.searchsorted(edges, mass, side="right") - 1, 0, len(edges) - 2)
+    bins = range(len(edges) - 1)
+
+    def per_bin(k):
+        return [k[fine == b].mean(0).tolist() if (fine == b).any() else None for b in bins]
+
+    return {
+        "mass_kg": [[float(edges[b]), float(edges[b + 1])] for b in bins],
+        "seeds": {str(m["seed"]): per_bin(np.asarray(m["outcomes"]["k_mean"])) for m in members},
+        **{f"{name}_oracle": [np.asarray(chosen[f"{name}_oracle/{b}"]["stiffness_n_per_m"],
+                                         np.float64).reshape(-1, 3).mean(0).tolist()
+                              for b in bins]
+           for name in ("constant", "schedule")},
+    }  # fmt: skip
 
 
 def markdown(res: dict) -> str:
@@ -238,6 +259,7 @@ def main(argv=None) -> int:
         },  # fmt: skip
         "ladder": ladder(tests),
         "summary": summary(members, baselines, mass),
+        "stiffness_by_mass": stiffness_by_mass(members, c, mass, res["mass_edges"]),
         "judge_s": time.perf_counter() - t0,
     }
     np.savez(args.out / "test_outcomes.npz", mass=mass,
@@ -245,6 +267,7 @@ def main(argv=None) -> int:
              **{f"seed{x['seed']}.{m}": x["outcomes"][m] for x in members
                 for m in ("reward", "held")})  # fmt: skip
     (args.out / "verdict.json").write_text(json.dumps(out, indent=1) + "\n")
+    plots.verdict_stiffness(out["stiffness_by_mass"], args.out / "stiffness_by_mass.png")
     md = markdown(out)
     (args.out / "verdict.md").write_text(md + "\n")
     print(md)
