@@ -183,6 +183,15 @@ def test_searched_baselines_choose_on_selection_and_judge_on_test_episodes():
     )  # fmt: skip
     for k, v in res["test"].items():
         np.testing.assert_array_equal(again["test"][k]["reward"], v["reward"])
+    # one oracle asked for: the other is neither searched nor judged; an unknown one refused
+    one = compare.searched_baselines(
+        sel_eps, test, [300.0, 900.0, 300.0], segments=2, bin_kg=1.0, per_bin=64,
+        chosen={k: v for k, v in ch.items() if not k.startswith("schedule_oracle")},
+        on_choice=lambda c: pytest.fail("searched again"), oracles=("constant",),
+    )  # fmt: skip
+    assert "schedule_oracle" not in one["test"] and "constant_oracle" in one["test"]
+    with pytest.raises(ValueError, match="allowed"):
+        compare.searched_baselines(sel_eps, test, [300.0] * 3, chosen=ch, oracles=("mass",))
 
 
 def test_verdict_ladder_and_seed_summary_keep_their_order_and_pairing():
@@ -254,3 +263,25 @@ def test_verdict_stiffness_by_mass_bins_each_seed_and_the_oracles(tmp_path):
     ev = SimpleNamespace(live=live, frames=SimpleNamespace(stiffness=k))
     np.testing.assert_allclose(compare.mean_stiffness([ev, ev], 3), [[15.0] * 3, [2.0] * 3,
                                                                       [15.0] * 3])  # fmt: skip
+
+
+def test_batched_scores_are_each_schedule_judged_alone():
+    """Episodes.scores plays P schedules in one vmapped call per round: each score must be
+    that schedule's mean return judged alone on the same episodes, whatever the padding.
+    Catches the batch's schedules given to the wrong slots, the padding counted as a
+    candidate, and the P copies drawing other episodes than one schedule's."""
+    from fakes import TimedMassFakeEnv
+
+    from vicjax import programs
+    from vicjax.trainer import make_trainer
+
+    cfg = vcfg.with_values(vcfg.load(SMOKE), {"env.num_envs": 64})
+    spec = cfg.spec()
+    progs = programs.Programs(make_trainer(spec, env=TimedMassFakeEnv(spec.env)))
+    eps = compare.Episodes(progs, cfg.hyper(), jax.random.PRNGKey(3), 100)  # 2 rounds
+    ks = np.array([[[600.0] * 3, [600.0, 600.0, 300.0]], [[100.0] * 3, [900.0] * 3],
+                   [[600.0, 600.0, 900.0], [600.0, 600.0, 300.0]]])  # fmt: skip
+    alone = [eps.outcomes(k)["reward"].mean() for k in ks]
+    assert len(set(np.round(alone, 6))) == 3  # the three differ, so a swap would show
+    for width in (None, 5):
+        np.testing.assert_allclose(eps.scores(ks, width), alone, rtol=1e-6)

@@ -273,6 +273,7 @@ def judge(own: dict, baselines: dict, mass: np.ndarray) -> dict:
 
 # ---- the searched baselines (issue 32) -------------------------------------------------------
 # The compass search's first step and resolution, N/m: the study's grid stepped 1000 N/m.
+ORACLES = ("constant", "schedule")  # the per-mass oracles a verdict may search and judge
 SEARCH_STEP = 1000.0
 SEARCH_MIN_STEP = 50.0
 
@@ -337,6 +338,28 @@ class Episodes:
         rounds = rollouts.policy_rounds(self.progs, act, params, self._vic(), self.key, self.n)
         return outcomes(rounds, self.n)
 
+    def scores(self, schedules_k, width: int | None = None) -> np.ndarray:
+        """(P,) mean returns of P (S, 3) stiffness schedules (N/m) on these episodes: the P
+        play each round in one call (`Programs.policy_program(batched=True)`), padded with
+        the last to `width` so that every batch of a search shares one program. What a search
+        pays for a batch is then its physics, not P rounds' overhead."""
+        k = np.asarray(schedules_k, np.float64)
+        if k.ndim != 3 or k.shape[2] != 3:
+            raise ValueError(f"scores wants (P, S, 3) schedules, got {k.shape}")
+        p = len(k)
+        k = np.concatenate([k, np.repeat(k[-1:], max(width or p, p) - p, 0)])
+        params = jnp.asarray(self._actions(k), jnp.float32)
+        fn = self.progs.policy_program(schedule_act(self.progs.spec.env.obs), batched=True)
+        hyper = self._vic()
+        evs = []
+        for key in jax.random.split(self.key, math.ceil(self.n / self.progs.spec.num_envs)):
+            distributed.sync("evaluate")  # the rounds of `rollouts.policy_rounds`, in one call
+            evs.append(distributed.host(fn(params, key, hyper)))
+        return np.array([
+            outcomes([jax.tree.map(lambda x, i=i: x[i], ev) for ev in evs], self.n)["reward"].mean()
+            for i in range(p)
+        ])  # fmt: skip
+
     def outcomes_each(self, schedules_k) -> dict[str, np.ndarray]:
         """Per-episode outcomes with episode i under its own (S, 3) schedule `schedules_k[i]`
         ((n, S, 3), N/m), in the rounds one schedule would take."""
@@ -367,8 +390,8 @@ def search_schedule(
     lo, hi = max(float(law.k_low), 0.0), float(law.k_high)
     x0 = np.broadcast_to(np.asarray(start_k, np.float64), (segments, 3)).reshape(-1)
 
-    def evaluate(points):
-        return [episodes.outcomes(p)["reward"].mean() for p in points]
+    def evaluate(points):  # a compass batch is at most 2 x D points
+        return episodes.scores(points.reshape(len(points), segments, 3), width=2 * x0.size)
 
     t0 = time.perf_counter()
     res = search.compass(evaluate, np.clip(x0, lo, hi), step, min_step, lo, hi)
@@ -410,11 +433,12 @@ def search_choices(
     per_bin: Episodes | int | None = None,
     chosen: dict | None = None,
     on_choice=None,
+    oracles: tuple[str, ...] = ORACLES,
 ) -> dict:
     """The choices of `searched_baselines`, made on `selection` (and `per_bin` for the
     oracles): "constant", "schedule", and "constant_oracle/B", "schedule_oracle/B" per mass
-    bin B. Resumable: `chosen` holds choices made before, which are not searched again;
-    `on_choice(chosen)` is called after every new one (to save it)."""
+    bin B (for the `oracles` asked). Resumable: `chosen` holds choices made before, which are
+    not searched again; `on_choice(chosen)` is called after every new one (to save it)."""
     per_bin = _per_bin_episodes(selection, per_bin)
     chosen = dict(chosen or {})
 
@@ -429,7 +453,7 @@ def search_choices(
     best = chosen["constant"]["stiffness_n_per_m"]
     choose("schedule", lambda: search_schedule(selection, np.repeat(best, segments, 0), segments))
     edges = oracle_edges(selection, bin_kg)
-    for name in ("constant", "schedule"):
+    for name in _checked(oracles):
         start = chosen[name]["stiffness_n_per_m"]
         for b in range(len(edges) - 1):
             part = per_bin.with_masses(edges[b], edges[b + 1])
@@ -442,15 +466,22 @@ def _bin_search(part: Episodes, span: list, start) -> dict:
     return {"mass_kg": span, **search_schedule(part, start, len(start))}
 
 
-def judge_choices(chosen: dict, test: Episodes, edges) -> dict:
+def _checked(oracles) -> tuple[str, ...]:
+    bad = [o for o in oracles if o not in ORACLES]
+    if bad:
+        raise ValueError(f"oracles {bad}: allowed {list(ORACLES)}")
+    return tuple(oracles)
+
+
+def judge_choices(chosen: dict, test: Episodes, edges, oracles: tuple[str, ...] = ORACLES) -> dict:
     """Per-episode outcomes of every choice on `test`: the constant and the schedule, and
-    each oracle with every test episode under its mass bin's choice (in one pass)."""
+    each of the `oracles` with every test episode under its mass bin's choice (one pass)."""
     out = {name: test.outcomes(chosen[name]["stiffness_n_per_m"])
            for name in ("constant", "schedule")}  # fmt: skip
     mass = out["constant"]["mass"]
     edges = np.asarray(edges, np.float64)
     fine = np.clip(np.searchsorted(edges, mass, side="right") - 1, 0, len(edges) - 2)
-    for name in ("constant", "schedule"):
+    for name in _checked(oracles):
         bins = [chosen[f"{name}_oracle/{b}"] for b in range(len(edges) - 1)]
         each = np.stack([bins[f]["stiffness_n_per_m"] for f in fine])
         out[f"{name}_oracle"] = test.outcomes_each(each)
@@ -468,6 +499,7 @@ def searched_baselines(
     per_bin: Episodes | int | None = None,
     chosen: dict | None = None,
     on_choice=None,
+    oracles: tuple[str, ...] = ORACLES,
 ) -> dict:
     """The strongest baselines without feedback, chosen on `selection` and judged on `test`
     (episodes no choice was made on): the best constant (searched, untied), the best open-loop
@@ -483,8 +515,11 @@ def searched_baselines(
             raise ValueError(
                 f"the {name} must be judged on other episodes than they were chosen on"
             )
-    chosen = search_choices(selection, start_k, segments, bin_kg, per_bin, chosen, on_choice)
-    return {"chosen": chosen, **judge_choices(chosen, test, oracle_edges(selection, bin_kg))}
+    chosen = search_choices(
+        selection, start_k, segments, bin_kg, per_bin, chosen, on_choice, oracles
+    )
+    edges = oracle_edges(selection, bin_kg)
+    return {"chosen": chosen, **judge_choices(chosen, test, edges, oracles)}
 
 
 # ---- the table over seeds ---------------------------------------------------------------------

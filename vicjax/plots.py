@@ -220,8 +220,9 @@ def verdict_stiffness(data: dict, path: Path) -> Path:
                     label="learned, one line a seed" if i == 0 else None)  # fmt: skip
         ax.plot(centre, [k[a] for k in data["constant_oracle"]], "k-o", ms=3,
                 label="searched constant oracle")  # fmt: skip
-        ax.plot(centre, [k[a] for k in data["schedule_oracle"]], "--s", color="tab:red", ms=3,
-                label="searched schedule oracle (mean over time)")  # fmt: skip
+        if "schedule_oracle" in data:
+            ax.plot(centre, [k[a] for k in data["schedule_oracle"]], "--s", color="tab:red",
+                    ms=3, label="searched schedule oracle (mean over time)")  # fmt: skip
         ax.set_title(name, fontsize=9)
         ax.set_xlabel("cube mass (kg)")
         ax.grid(alpha=0.3)

@@ -60,15 +60,18 @@ class Programs:
     def spec(self) -> TrainSpec:
         return self.trainer.spec
 
-    def policy_program(self, act):
+    def policy_program(self, act, batched: bool = False):
         """`Trainer.evaluate_policy` for the policy function `act(params, obs) -> action`,
-        jitted once per function (one run's programs only)."""
+        jitted once per function (one run's programs only). batched=True: vmapped over a
+        leading axis of `params` with one key and hyper for all, so P policies play the same
+        episodes in one call (the engine steps the P x num_envs worlds together)."""
         if self.members:
             raise ValueError("another policy is evaluated on one run's programs, not a sweep's")
         cache = self.__dict__.setdefault("_policy_programs", {})
-        if act not in cache:
-            cache[act] = jax.jit(functools.partial(self.trainer.evaluate_policy, act))
-        return cache[act]
+        if (act, batched) not in cache:
+            fn = functools.partial(self.trainer.evaluate_policy, act)
+            cache[act, batched] = jax.jit(jax.vmap(fn, (0, None, None)) if batched else fn)
+        return cache[act, batched]
 
     def put(self, tree):
         """Host values (a sweep's stacked inputs) on the programs' member sharding, as every

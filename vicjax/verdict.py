@@ -91,6 +91,7 @@ def ladder(test: dict) -> dict:
         name: {m: compare.paired_gain(test[a][m], test[b][m]) for m in ("reward", "held")}
         | {"of": f"{a} - {b}"}
         for name, a, b in steps
+        if a in test and b in test  # an oracle not searched (--oracles) leaves its step out
     }
 
 
@@ -133,7 +134,7 @@ def stiffness_by_mass(members: list[dict], chosen: dict, mass: np.ndarray, edges
         **{f"{name}_oracle": [np.asarray(chosen[f"{name}_oracle/{b}"]["stiffness_n_per_m"],
                                          np.float64).reshape(-1, 3).mean(0).tolist()
                               for b in bins]
-           for name in ("constant", "schedule")},
+           for name in compare.ORACLES if all(f"{name}_oracle/{b}" in chosen for b in bins)},
     }  # fmt: skip
 
 
@@ -200,6 +201,8 @@ def main(argv=None) -> int:
     ap.add_argument("--engine", choices=ENGINES, default=None,
                     help="the engine to search and judge in (default: the study's)")  # fmt: skip
     ap.add_argument("--search-only", action="store_true", help="stop after the choices")
+    ap.add_argument("--oracles", nargs="*", choices=compare.ORACLES, default=list(compare.ORACLES),
+                    help="the per-mass oracles to search and judge")  # fmt: skip
     args = ap.parse_args(argv)
     for name in ("selection_episodes", "per_bin_episodes", "test_episodes", "segments"):
         if getattr(args, name) < 1:
@@ -228,10 +231,11 @@ def main(argv=None) -> int:
     start_k = study["best_constant"]["stiffness_n_per_m"]
     t0 = time.perf_counter()
     if args.search_only:
-        compare.search_choices(sel, start_k, args.segments, args.bin_kg, per_bin, chosen, save)
+        compare.search_choices(sel, start_k, args.segments, args.bin_kg, per_bin, chosen, save,
+                               tuple(args.oracles))  # fmt: skip
         return 0
     res = compare.searched_baselines(sel, test, start_k, args.segments, args.bin_kg, per_bin,
-                                     chosen, save)  # fmt: skip
+                                     chosen, save, tuple(args.oracles))  # fmt: skip
     mass = res["test_mass"]
     tests = dict(res["test"])
     tests["grid_constant"] = test.outcomes(start_k)
@@ -251,6 +255,7 @@ def main(argv=None) -> int:
         "per_bin_episodes": args.per_bin_episodes,
         "bin_kg": args.bin_kg,
         "segments": args.segments,
+        "oracles": args.oracles,
         "chosen": c,
         "stiffness": stiffness,
         "baselines": {
