@@ -285,3 +285,27 @@ def test_batched_scores_are_each_schedule_judged_alone():
     assert len(set(np.round(alone, 6))) == 3  # the three differ, so a swap would show
     for width in (None, 5):
         np.testing.assert_allclose(eps.scores(ks, width), alone, rtol=1e-6)
+
+
+def test_searched_stiffness_box_and_actions_follow_the_law():
+    """A search's box and its N/m-to-action map are the law's: the text law's affine map over
+    its N/m range, the thesis code's K = k_high a per cm. Catches the code law's per-cm range
+    read as N/m (a search boxed into [0, 60] N/m) and the text law's map applied to it."""
+    from types import SimpleNamespace
+
+    from vicjax import dynamics as dyn
+
+    def eps(path):
+        cfg = vcfg.load(path)
+        progs = SimpleNamespace(spec=SimpleNamespace(env=SimpleNamespace(law=cfg.env.law)))
+        return compare.Episodes(progs, cfg.hyper(), jax.random.PRNGKey(0), 1), cfg
+
+    code, cfg = eps("experiments/precision_lift/code_vic.toml")
+    assert cfg.env.law == "thesis_code"
+    hi = cfg.env.k_range[1] * dyn.CM_PER_M
+    assert code.k_box() == (0.0, hi)
+    np.testing.assert_allclose(code._actions([[0.0, hi / 2, hi]]), [[0.0, 0.5, 1.0]])
+    text, cfg = eps("experiments/precision_lift/torque_vic.toml")
+    lo, hi = cfg.env.k_range
+    assert text.k_box() == (max(lo, 0.0), hi)
+    np.testing.assert_allclose(text._actions([[lo, hi]]), [[-1.0, 1.0]])

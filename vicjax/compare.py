@@ -324,11 +324,20 @@ class Episodes:
         vic = dyn.CONTROLLERS.index("vic")
         return self.hyper._replace(env=self.hyper.env._replace(controller=jnp.int32(vic)))
 
-    def _actions(self, k):
+    def k_box(self) -> tuple[float, float]:
+        """The stiffness a search may choose, N/m per axis: the law's range, its non-negative
+        part (the thesis_code law's K = k_high a per cm, the text law's affine map in N/m)."""
+        if self.progs.spec.env.law == "thesis_code":
+            return 0.0, float(self.hyper.env.code.k_high) * dyn.CM_PER_M
         law = self.hyper.env.law
-        return dyn.stiffness_to_action(
-            np.asarray(k, np.float64), float(law.k_low), float(law.k_high)
-        )
+        return max(float(law.k_low), 0.0), float(law.k_high)
+
+    def _actions(self, k):
+        k = np.asarray(k, np.float64)
+        if self.progs.spec.env.law == "thesis_code":
+            return k / (float(self.hyper.env.code.k_high) * dyn.CM_PER_M)
+        law = self.hyper.env.law
+        return dyn.stiffness_to_action(k, float(law.k_low), float(law.k_high))
 
     def outcomes(self, schedule_k) -> dict[str, np.ndarray]:
         """Per-episode outcomes of the (S, 3) stiffness schedule (N/m) under the `vic` law."""
@@ -383,11 +392,8 @@ def search_schedule(
 ) -> dict:
     """The (segments, 3) open-loop stiffness schedule (segments = 1: a constant, K_x, K_y,
     K_z untied) with the highest mean return on `episodes`, found by `search.compass` from
-    `start_k` ((3,) or (segments, 3), N/m) over the law's K range (its non-negative part)."""
-    if episodes.progs.spec.env.law != "thesis_text":
-        raise ValueError("searched baselines are written for the thesis_text law's N/m range")
-    law = episodes.hyper.env.law
-    lo, hi = max(float(law.k_low), 0.0), float(law.k_high)
+    `start_k` ((3,) or (segments, 3), N/m) over the law's K range (`Episodes.k_box`)."""
+    lo, hi = episodes.k_box()
     x0 = np.broadcast_to(np.asarray(start_k, np.float64), (segments, 3)).reshape(-1)
 
     def evaluate(points):  # a compass batch is at most 2 x D points
