@@ -17,8 +17,11 @@ adds) -> learned policy (what feedback adds beyond both).
 Selection, per-bin and test episodes come from keys drawn for this module and used nowhere
 else (SELECTION_SEED, PER_BIN_SEED, TEST_SEED), never from a run's seed. The searches are
 resumable: every choice is saved to OUT/search.json as it is made, and a second call goes on
-from it (`--resume`). Costs (seconds, evaluations, episode rounds) are in the JSON.
-"""
+from it. Costs (seconds, evaluations, episode rounds) are in the JSON. `--oracles` names the
+per-mass oracles to search and judge (a verdict can be judged before the costlier schedule
+oracle is searched: its ladder step is then left out); `--search-only` stops after the
+choices. Each compass batch of schedules plays its rounds in one vmapped call
+(`compare.Episodes.scores`)."""
 
 from __future__ import annotations
 
