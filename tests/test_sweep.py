@@ -179,6 +179,11 @@ def test_sweep_baselines_per_member_on_the_fake_environment():
     for r in rows:
         last = r[-1]
         assert last["learning_gain"] == pytest.approx(0.0)
+        # the gain in return beside success's: the paired mean is learned - best constant
+        assert last["learning_gain_reward"] == pytest.approx(
+            last["eval_episode_reward"] - last["eval_best_constant_reward"], abs=1e-3
+        )
+        assert last["learning_gain_reward_ci95_low"] <= last["learning_gain_reward"]
         assert last["eval_best_constant_success_rate"] == last["eval_success_rate"]
         assert last["eval_random_success_rate"] == last["eval_success_rate"]
 

@@ -301,13 +301,20 @@ def judge(g: Group, progs: programs.Programs, actor, rows: list[list[dict]]):
         s = runner.summarise(runner.member(sums, i))
         if base is not None:
             gain = base["learning_gain"]["success"]
+            # in return too: where the best constant already succeeds (or fixed ignores its
+            # action) the success gain cannot be positive, the return gain can (issue 33)
+            gain_r = base["learning_gain"]["reward"]
             rows[i][-1].update(
                 eval_random_success_rate=base["random"]["success"][i],
                 eval_best_constant_success_rate=base["best_constant"]["success"][i],
+                eval_best_constant_reward=base["best_constant"]["reward"][i],
                 best_constant_stiffness=json.dumps(base["best_constant"]["stiffness_n_per_m"][i]),
                 learning_gain=gain["mean"][i],
                 learning_gain_ci95_low=gain["ci95"][0][i],
                 learning_gain_ci95_high=gain["ci95"][1][i],
+                learning_gain_reward=gain_r["mean"][i],
+                learning_gain_reward_ci95_low=gain_r["ci95"][0][i],
+                learning_gain_reward_ci95_high=gain_r["ci95"][1][i],
             )
         if comparison is not None:
             c = comparison["members"][i]
@@ -363,6 +370,9 @@ def write_outputs(
             "learning_gain",
             "learning_gain_ci95_low",
             "learning_gain_ci95_high",
+            "learning_gain_reward",
+            "learning_gain_reward_ci95_low",
+            "learning_gain_reward_ci95_high",
             "eval_final_distance_m",
             "eval_overshoot_m",
             "eval_settle_steps",
