@@ -8,7 +8,9 @@ variant it gives, as the mean over the variant's seeds with a 95% CI (Student t 
   (still within it when the episode ends), episode reward, final distance, overshoot, settling;
 - on the same evaluation episodes: random actions' success, the best constant K's success and
   the learning gain (greedy success minus the best constant's, per member; its sign over the
-  seeds is what says whether training learned anything a constant could not do);
+  seeds is what says whether training learned anything a constant could not do), and the same
+  gain in return (where the best constant already succeeds the success gain cannot be
+  positive; the return gain can);
 - training, the exploring policy: the first judged chunk's (the first to end past the time
   limit: before it only successes can have ended an episode) and the last chunk's success and
   episode reward (the thesis's "points per episode"), the last chunk's success per mass bin,
@@ -43,6 +45,7 @@ EVAL = (
     "eval_final_distance_m",
     "eval_overshoot_m",
     "eval_settle_steps",
+    "learning_gain_reward",  # the same gain in return (blank in summaries before issue 33)
 )
 
 
@@ -137,8 +140,9 @@ def _pm(s: dict, digits: int) -> str:
 def markdown(result: dict) -> str:
     head = (
         "| setting | greedy success | held | random | best constant | learning gain | "
-        "greedy reward | overshoot (mm) | settle (steps) | first-chunk success / reward | "
-        "last-chunk success / reward | last-chunk success by mass | episodes to 0.9 (seeds) |"
+        "greedy reward | learning gain (return) | overshoot (mm) | settle (steps) | "
+        "first-chunk success / reward | last-chunk success / reward | "
+        "last-chunk success by mass | episodes to 0.9 (seeds) |"
     )
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for name, r in result.items():
@@ -161,6 +165,7 @@ def markdown(result: dict) -> str:
             name,
             *(_pm(r[k], 3) for k in EVAL[:5]),
             _pm(r["eval_episode_reward"], 0),
+            _pm(r["learning_gain_reward"], 1),
             _pm(mm, 1),
             _pm(r["eval_settle_steps"], 1),
             f"{r['first_success']['mean']:.2f} / {r['first_reward']['mean']:.0f}",

@@ -12,6 +12,7 @@ study_table = _bench.load("study_table")
 SUMMARY = ["member", "seed", "variant", "env.controller", "success_rate", "eval_success_rate"]
 SUMMARY += ["eval_held_rate", "eval_random_success_rate", "eval_best_constant_success_rate"]
 SUMMARY += ["learning_gain", "eval_episode_reward", "eval_overshoot_m", "best_constant_stiffness"]
+SUMMARY += ["learning_gain_reward"]
 
 
 def _write(out, members, every=64):
@@ -34,6 +35,7 @@ def _write(out, members, every=64):
                     "eval_random_success_rate": 0.1,
                     "eval_best_constant_success_rate": 0.5,
                     "learning_gain": greedy - 0.5,
+                    "learning_gain_reward": 100 * greedy - 50,
                     "eval_episode_reward": 1000 * greedy,
                     "eval_overshoot_m": "",  # blank: a setting that left it out
                     "best_constant_stiffness": "[1, 2, 3]",
@@ -74,6 +76,8 @@ def test_groups_by_every_swept_column_and_averages_over_seeds(tmp_path):
     assert math.isclose(vic["eval_success_rate"]["mean"], 0.9)
     assert math.isclose(fixed["eval_success_rate"]["mean"], 0.3)
     assert math.isclose(fixed["learning_gain"]["mean"], -0.2)
+    # the return gain is its own column, not success's read twice
+    assert math.isclose(fixed["learning_gain_reward"]["mean"], -20.0)
     # two seeds: t(1) = 12.706 times the standard error
     half = 12.706 * math.sqrt(0.02) / math.sqrt(2)
     lo, hi = vic["eval_success_rate"]["ci95"]
@@ -81,6 +85,7 @@ def test_groups_by_every_swept_column_and_averages_over_seeds(tmp_path):
     assert math.isnan(vic["eval_overshoot_m"]["mean"])  # blank stays unknown, not zero
     assert math.isclose(vic["last_reward"]["mean"], 2000 * (0.95 + 0.5) / 2)
     assert "| code vic | 0.900 ±" in study_table.markdown(r)
+    assert "| 300 ± 1271 | -20.0 ± 127.1 |" in study_table.markdown(r)
 
 
 def test_episodes_to_learn_counts_the_episodes_before_the_first_learned_chunk(tmp_path):
