@@ -220,14 +220,19 @@ def schedule_act(obs_mode: str):
     return act
 
 
+def bin_of(mass: np.ndarray, edges) -> np.ndarray:
+    """Each episode's bin of `edges` (kg): [edge_b, edge_b+1), the last bin closed."""
+    edges = np.asarray(edges, np.float64)
+    return np.clip(np.searchsorted(edges, mass, side="right") - 1, 0, len(edges) - 2)
+
+
 def fine_mass_bins(mass: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(edges, bin of each episode): the oracle's fine mass bins of ORACLE_BIN_KG over the
     episodes' masses."""
     edges = np.arange(
         math.floor(mass.min() / ORACLE_BIN_KG), math.ceil(mass.max() / ORACLE_BIN_KG) + 1
     ) * ORACLE_BIN_KG  # fmt: skip
-    fine = np.clip(np.searchsorted(edges, mass, side="right") - 1, 0, len(edges) - 2)
-    return edges, fine
+    return edges, bin_of(mass, edges)
 
 
 def rates(o: dict, mask=None) -> dict:
@@ -358,12 +363,10 @@ class Episodes:
         p = len(k)
         k = np.concatenate([k, np.repeat(k[-1:], max(width or p, p) - p, 0)])
         params = jnp.asarray(self._actions(k), jnp.float32)
-        fn = self.progs.policy_program(schedule_act(self.progs.spec.env.obs), batched=True)
-        hyper = self._vic()
-        evs = []
-        for key in jax.random.split(self.key, math.ceil(self.n / self.progs.spec.num_envs)):
-            distributed.sync("evaluate")  # the rounds of `rollouts.policy_rounds`, in one call
-            evs.append(distributed.host(fn(params, key, hyper)))
+        act = schedule_act(self.progs.spec.env.obs)
+        evs = rollouts.policy_rounds(
+            self.progs, act, params, self._vic(), self.key, self.n, batched=True
+        )
         return np.array([
             outcomes([jax.tree.map(lambda x, i=i: x[i], ev) for ev in evs], self.n)["reward"].mean()
             for i in range(p)
@@ -486,7 +489,7 @@ def judge_choices(chosen: dict, test: Episodes, edges, oracles: tuple[str, ...] 
            for name in ("constant", "schedule")}  # fmt: skip
     mass = out["constant"]["mass"]
     edges = np.asarray(edges, np.float64)
-    fine = np.clip(np.searchsorted(edges, mass, side="right") - 1, 0, len(edges) - 2)
+    fine = bin_of(mass, edges)
     for name in _checked(oracles):
         bins = [chosen[f"{name}_oracle/{b}"] for b in range(len(edges) - 1)]
         each = np.stack([bins[f]["stiffness_n_per_m"] for f in fine])

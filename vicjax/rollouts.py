@@ -61,11 +61,16 @@ def policy(progs: Programs, kind: int, action=None, members: int | None = None) 
     return p
 
 
-def policy_rounds(progs: Programs, act, params, hyper: Hyper, key, n: int, per_round=False):
+def policy_rounds(
+    progs: Programs, act, params, hyper: Hyper, key, n: int, per_round=False, batched=False
+):
     """`rounds` for another policy, `act(params, obs) -> action` (one run's programs): the same
     episodes as `rounds` gives vicjax's own policies for the same key. per_round=True: `params`
-    is a sequence, round r's parameters its r-th (a policy that differs per episode)."""
-    fn = progs.policy_program(act)
+    is a sequence, round r's parameters its r-th (a policy that differs per episode).
+    batched=True: `params` has a leading axis of P policies, which play every round's same
+    episodes in one call (`Programs.policy_program(batched=True)`); each round's evaluation
+    then has that leading axis."""
+    fn = progs.policy_program(act, batched=batched)
     keys = jax.random.split(key, math.ceil(n / progs.spec.num_envs))
     if per_round and len(params) != len(keys):
         raise ValueError(f"{len(params)} rounds of parameters for {len(keys)} rounds")

@@ -125,7 +125,7 @@ def stiffness_by_mass(members: list[dict], chosen: dict, mass: np.ndarray, edges
     its per-episode mean K (N/m per axis), the constant oracle's K and the schedule oracle's
     mean over its equal segments (its mean over the episode's time)."""
     edges = np.asarray(edges, np.float64)
-    fine = np.clip(np.searchsorted(edges, mass, side="right") - 1, 0, len(edges) - 2)
+    fine = compare.bin_of(mass, edges)
     bins = range(len(edges) - 1)
 
     def per_bin(k):
