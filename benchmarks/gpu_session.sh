@@ -11,6 +11,8 @@
 #                                                # (issue 35 part 4), resumable on a warm machine
 #   bash benchmarks/gpu_session.sh precision-seeds  # issue 32: the kept program's seeds 5-9 on
 #                                                # the host's CPU threads (C engine), resumable
+#   bash benchmarks/gpu_session.sh place-study   # issue 34: the place study (5 seeds, baselines)
+#                                                # on the host's CPU threads (C engine), resumable
 #   bash benchmarks/gpu_session.sh lift-video    # train lift_vic, evaluate it, render its GIF,
 #                                                # then training throughput at 4096 envs
 #   bash benchmarks/gpu_session.sh law-switch    # issue 20: the arm model's law inputs against
@@ -102,6 +104,14 @@ precision-seeds)
         --set 'sweep.seeds=[5,6,7,8,9]' --set train.baselines=false --out /tmp/pls --resume \
         2>&1 | quiet | tee -a "$out/seeds59.log" | tail -30
     tar -czf "$out/seeds59.tar.gz" --exclude=partial -C /tmp pls
+    ;;
+place-study)
+    # the place study as its config runs it (C engine, CPU JAX) on the host's 16 threads; a call
+    # that stops before the judging is resumed by the next on the same warm machine
+    JAX_PLATFORMS=cpu timeout "${2:-540}" python3 -m vicjax.sweep \
+        --config experiments/place_study.toml --out /tmp/place --resume \
+        2>&1 | quiet | tee -a "$out/place_study.log" | tail -30
+    tar -czf "$out/place_study.tar.gz" --exclude=partial -C /tmp place
     ;;
 precision-torque)
     # the precision study's torque vic members alone (5 seeds, 200 iterations), for a short call

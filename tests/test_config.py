@@ -13,7 +13,9 @@ import numpy as np
 import pytest
 
 from vicjax import config as vcfg
+from vicjax import env as E
 from vicjax import sweep
+from vicjax.env import place
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "experiments" / "smoke.toml"
@@ -148,6 +150,13 @@ _NEEDS = {
 }
 
 
+def _task_of(key: str) -> dict:
+    """The settings that make a config of the task that declares [task] setting `key`."""
+    owner = next(c for c in E.task_classes() if key.split(".")[1] in c.settings)
+    return {"env.phase": owner.phase, "env.task": owner.name,
+            "env.end_on_success": not owner.runs_to_time_limit}  # fmt: skip
+
+
 @pytest.mark.parametrize("key", vcfg.keys("static") + vcfg.keys("traced") + vcfg.keys("host"))
 def test_role_decides_spec_hyper_and_program(key):
     """For every field: a static one changes the spec (two values, two programs), a traced
@@ -156,6 +165,8 @@ def test_role_decides_spec_hyper_and_program(key):
     member trained with the first member's value), a traced one that the program never
     receives, and a field whose role is declared but not honoured."""
     base = vcfg.load(SMOKE, ["td3.buffer_size=4096", "td3.max_grad_norm=1.0"])
+    if key.startswith("task."):  # a task's own setting: judged on a config of its task
+        base = vcfg.with_values(base, _task_of(key))
     other = _other_value(key, vcfg.get(base, key))
     changed = vcfg.with_values(base, {key: other, **_NEEDS.get(key, {})})
     role = vcfg.fields()[key].metadata["role"]
@@ -261,8 +272,6 @@ def test_the_config_defaults_are_the_environments_own():
     derives from the section's k_range, k_fixed, xi, k_ad, m_d and d_max). Catches a default
     written again in EnvSection that drifts from the environment's (a run from a config and
     a test that builds the environment directly would then differ)."""
-    import vicjax.env as E
-
     cfg = vcfg.Config()
     assert cfg.spec().env == E.EnvConfig()
     got, want = cfg.hyper().env, E.EnvParams()
@@ -273,3 +282,36 @@ def test_the_config_defaults_are_the_environments_own():
         assert len(a) == len(b) and all(
             np.all(np.asarray(x) == np.asarray(y)) for x, y in zip(a, b, strict=True)
         ), field
+
+
+def test_a_tasks_settings_are_its_own_section():
+    """[task] holds the chosen task's own settings, declared by the task alone (the place
+    task's `SETTINGS`): their defaults and ranges come from it, they reach `EnvParams.task`,
+    a config of another task refuses them (naming the field and the task), a resolved config
+    writes only its own task's, and [env] no longer takes them. Catches a task's setting that
+    silently does nothing (set on a task that never reads it), a default or range kept again
+    in the config module, a precision record that carries the place task's settings, and an
+    override that never reaches the program."""
+    placed = vcfg.load(ROOT / "experiments" / "place" / "torque_vic.toml")
+    assert placed.hyper().env.task == place.PlaceParams()  # the task's own defaults
+    assert set(place.SETTINGS) == set(place.PlaceParams._fields) == set(vcfg.TASK_KEYS)
+    for name, st in place.SETTINGS.items():
+        m = vcfg.fields()[f"task.{name}"].metadata
+        assert (m["role"], m["lo"], m["hi"]) == ("traced", st.lo, st.hi)
+    harder = vcfg.with_values(placed, {"task.force_limit": 35.0})
+    assert harder.hyper().env.task.force_limit == 35.0 and harder.spec() == placed.spec()
+    assert "[task]" in vcfg.to_toml(placed) and "force_limit = 35.0" in vcfg.to_toml(harder)
+    precision = vcfg.load(ROOT / "experiments" / "precision_lift" / "torque_vic.toml")
+    assert "[task]" not in vcfg.to_toml(precision) and precision.hyper().env.task == ()
+    files = {"place": ROOT / "experiments" / "place" / "torque_vic.toml",
+             "precision": ROOT / "experiments" / "precision_lift" / "torque_vic.toml"}  # fmt: skip
+    for task, bad, match in (
+        ("precision", "task.force_limit=30.0", r"task\.force_limit.*'precision'"),
+        ("place", "task.force_limit=-1.0", r"task\.force_limit must lie in \[0, 10000\]"),
+        ("place", "task.nope=1.0", r"task\.nope"),
+        ("place", "env.force_limit=30.0", r"unknown key env\.force_limit"),
+    ):
+        with pytest.raises(vcfg.ConfigError, match=match):
+            vcfg.load(files[task], [bad])
+    # a trained place policy may be judged under another force limit, never another contract
+    assert vcfg.for_judging(placed, ["task.force_limit=30.0"]).task.force_limit == 30.0

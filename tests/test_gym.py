@@ -178,8 +178,9 @@ def test_a_bad_keyword_raises_naming_the_field(make, field):
 def test_each_id_is_its_experiment_files_environment(env_id, path):
     """The ids' presets against the experiment files they are named after (num_envs and the
     engine apart): catches a preset that drifts from the settings the reports measured."""
-    from_file = vcfg.load(ROOT / path).env
-    want = dataclasses.replace(from_file, num_envs=1, engine=vgym.ENGINE)
+    loaded = vcfg.load(ROOT / path)
+    want = dataclasses.replace(loaded.env, num_envs=1, engine=vgym.ENGINE)
     assert vgym.settings(env_id, 1, {}).env == want
+    assert vgym.settings(env_id, 1, {}).task == loaded.task  # the task's own settings
     env = gymnasium.make(f"vicjax/{env_id}").unwrapped
     assert env.config.env == want and env.env_config.engine == "mujoco"

@@ -55,7 +55,7 @@ def test_the_stages_aim_and_open_as_declared():
     r = robot.load("torque", additions=place.PlaceTask.additions)
     task = place.PlaceTask(goal_mode="random", steps=50)
     assert task.bounds() == (15, 30, 35, 40)
-    p = E.EnvParams(place_depth=0.012)
+    p = E.EnvParams(task=place.PlaceParams(place_depth=0.012))
     goal = jnp.array([0.5, 0.1, r.cube_half])
     dz = [float(task.setpoint(goal, t, p)[2] - goal[2]) for t in range(50)]
     ramp = [place.CARRY + (i + 1) / 15 * (-0.012 - place.CARRY) for i in range(15)]
@@ -76,7 +76,10 @@ def test_the_stages_aim_and_open_as_declared():
 def test_the_contact_term_costs_only_beyond_the_limit():
     """The reward's fourth term: nothing up to force_limit, -force_cost per N beyond it.
     Catches the term's sign flipped (a push earning reward) and the limit ignored."""
-    p = E.EnvParams(force_limit=20.0, force_cost=0.5, hold_bonus=10.0, stiffness_cost=1.0)
+    p = E.EnvParams(
+        hold_bonus=10.0, stiffness_cost=1.0,
+        task=place.PlaceParams(force_limit=20.0, force_cost=0.5),
+    )  # fmt: skip
     diff, k = jnp.array([0.0, 0.0, 0.004]), jnp.array([1000.0, 1000.0, 1000.0])
     base = E.precision_reward(diff, True, k, p)
     r = place.PlaceTask.reward
@@ -116,7 +119,7 @@ def test_a_stiffness_that_hovers_a_heavy_cube_breaks_the_force_limit(episode):
     assert dist[0] <= 0.01 < dist[1]
     assert np.all(trace[hover_end].peak_force == 0.0)  # nothing touches the table in the air
     peak = trace[-1].peak_force
-    assert peak[0] > p.force_limit > peak[1]
+    assert peak[0] > p.task.force_limit > peak[1]
 
 
 def test_the_cube_is_left_on_the_table_and_held_means_placed(episode):
@@ -130,7 +133,7 @@ def test_the_cube_is_left_on_the_table_and_held_means_placed(episode):
     cube = last.data.qpos[:, r.cube_qpos[:3]]
     np.testing.assert_allclose(cube[:, 2], r.cube_half, atol=place.REST_TOL)
     assert np.all(last.data.ctrl[:, r.finger_act] > 0.9 * r.finger_open)
-    broke = last.peak_force > p.force_limit
+    broke = last.peak_force > p.task.force_limit
     assert broke[0] and broke[2] and not last.metrics.held[0] and not last.metrics.held[2]
     assert last.metrics.held[1]  # the soft 4 kg world: put down inside the limit, left there
 
@@ -162,3 +165,15 @@ def test_both_engines_report_the_peak_of_a_period_alike():
     weight = 2.0 * dyn.GRAVITY
     assert c > 1.5 * weight and x > 1.5 * weight  # the landing, not the rest
     assert x == pytest.approx(c, rel=0.05)
+
+
+def test_an_environment_made_without_a_config_has_its_tasks_settings():
+    """`UR5Env.default_params` (what the Brax and gymnax adapters use when given no params):
+    the task's own settings at their declared defaults, () for a task without any. Catches
+    an adapter that builds the place task with EnvParams() (no settings: the step fails on
+    params.task.force_limit) and defaults that drift from the task's declaration."""
+    cfg = vcfg.load(CONFIG, ["env.num_envs=1"])
+    env = E.UR5Env.create(cfg.spec().env)
+    assert env.default_params().task == place.PlaceParams() == cfg.hyper().env.task
+    thesis = E.UR5Env.create(E.EnvConfig(phase="lift", interface="torque", engine="mujoco"))
+    assert thesis.default_params() == E.EnvParams()

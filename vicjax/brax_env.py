@@ -65,7 +65,7 @@ class VicjaxEnv(brax_envs.Env):
             raise TypeError("num_envs is Brax's to choose (its wrappers batch the env)")
         cfg = vic_env.EnvConfig(phase=phase, num_envs=1, **config)
         self._env = vic_env.UR5Env.create(cfg)
-        self._params = params if params is not None else vic_env.EnvParams()
+        self._params = params if params is not None else self._env.default_params()
         vic_env.check_mass_range(float(self._params.mass_low), float(self._params.mass_high))
 
     @property

@@ -1,4 +1,5 @@
-"""Typed run configuration: TOML sections [env], [td3], [train] (and [sweep] for sweeps).
+"""Typed run configuration: TOML sections [env], [td3], [train], [task] (the chosen task's own
+settings, declared by the task) and [sweep] for sweeps.
 
 Owns loading (`tomllib`), `--set section.key=value` overrides written in TOML syntax, and the
 one contract between a config and the jitted core. Every field is declared once, with its
@@ -164,18 +165,31 @@ class EnvSection:
         1e6,
         doc="precision: cost per step per kN/m of mean translational K",
     )
-    place_depth: float = _f(
-        _PAR.place_depth, "traced", 0.0, 0.1,
-        doc="place: m the set-down's setpoint lies below the cube's resting point",
-    )  # fmt: skip
-    force_limit: float = _f(
-        _PAR.force_limit, "traced", 0.0, 1e4,
-        doc="place: N the table's push on the cube may exceed its weight (held needs it)",
-    )  # fmt: skip
-    force_cost: float = _f(
-        _PAR.force_cost, "traced", 0.0, 1e6,
-        doc="place: cost per step per N of the push beyond weight + force_limit",
-    )  # fmt: skip
+
+
+def _task_section() -> type:
+    """[task]: every registered task's own settings (`TaskHooks.settings`), each declared by its
+    task (default, range, meaning) and traced. A config holds only its own task's (checked by
+    `_check_task_keys`); the others keep their defaults and are never written."""
+    owner: dict[str, str] = {}
+    specs = []
+    for cls in vic_env.task_classes():
+        for name, st in cls.settings.items():
+            if name in {f.name for f in dataclasses.fields(EnvSection)}:
+                raise TypeError(f"task setting {name!r} of {cls.name}: an [env] field's name")
+            if name in owner and owner[name] != cls.name:
+                raise TypeError(
+                    f"task setting {name!r} is declared by {owner[name]} and {cls.name}"
+                )
+            if name not in owner:
+                owner[name] = cls.name
+                doc = f"{cls.name}: {st.doc}"
+                specs.append((name, float, _f(st.default, "traced", st.lo, st.hi, doc=doc)))
+    return dataclasses.make_dataclass("TaskSection", specs, frozen=True)
+
+
+TaskSection = _task_section()
+TASK_KEYS = tuple(f.name for f in dataclasses.fields(TaskSection))  # every task's settings
 
 
 @dataclasses.dataclass(frozen=True)
@@ -219,7 +233,7 @@ class TrainSection:
     baseline_grid: int = _f(3, "host", 2, 11)
 
 
-SECTIONS = {"env": EnvSection, "td3": TD3Section, "train": TrainSection}
+SECTIONS = {"env": EnvSection, "td3": TD3Section, "train": TrainSection, "task": TaskSection}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -227,6 +241,7 @@ class Config:
     env: EnvSection = EnvSection()
     td3: TD3Section = TD3Section()
     train: TrainSection = TrainSection()
+    task: TaskSection = TaskSection()
     sweep: dict = dataclasses.field(default_factory=dict, hash=False, compare=True)
 
     # ---- the contract with the jitted core ------------------------------------------------
@@ -311,9 +326,7 @@ class Config:
             hold_steps=e.hold_steps,
             hold_bonus=e.hold_bonus,
             stiffness_cost=e.stiffness_cost,
-            place_depth=e.place_depth,
-            force_limit=e.force_limit,
-            force_cost=e.force_cost,
+            task=self.task_params(),
         )
         td3 = TD3Hparams(
             actor_lr=t.lr,
@@ -327,6 +340,14 @@ class Config:
             preact_bound=t.preact_bound,
         )
         return Hyper(td3=td3, env=env)
+
+    def task_params(self):
+        """The chosen task's own settings as its pytree (`EnvParams.task`; a task without
+        settings of its own has EnvParams' default, (), so both build one program)."""
+        cls = vic_env.task_class(self.env.phase, self.env.task)
+        if not cls.settings:
+            return ()
+        return cls.Params(**{name: getattr(self.task, name) for name in cls.settings})
 
     def host(self, *, seed: bool = True) -> tuple:
         """The `host` fields as (key, value) pairs (without the seed if seed=False)."""
@@ -480,6 +501,27 @@ def _check_code_stiffness(e: EnvSection) -> None:
             )
 
 
+def _task_keys(env: EnvSection) -> tuple[str, ...]:
+    """The [task] keys a config of env.phase / env.task may hold: its task's settings."""
+    try:
+        return tuple(vic_env.task_class(env.phase, env.task).settings)
+    except ValueError:
+        return ()  # env.task itself is wrong: _check_rules names it
+
+
+def _check_task_keys(cfg: Config, given) -> None:
+    """[task] holds the chosen task's own settings only (another task's would be read by no
+    step: a setting that silently does nothing)."""
+    own = _task_keys(cfg.env)
+    for key in given:
+        if key not in own:
+            allowed = ", ".join(own) or "none"
+            raise ConfigError(
+                f"task.{key} is not a setting of env.task = {cfg.env.task!r} (its [task] "
+                f"settings: {allowed})"
+            )
+
+
 def validate(cfg: Config) -> Config:
     for key, f in fields().items():
         _check_field(key, f, get(cfg, key))
@@ -528,19 +570,29 @@ def from_dict(raw: dict, overrides: typing.Sequence[str] = ()) -> Config:
         raw[section][key] = value
     for name in raw:
         if name not in SECTIONS and name != "sweep":
-            raise ConfigError(f"unknown section [{name}] (allowed: env, td3, train, sweep)")
+            allowed = ", ".join([*SECTIONS, "sweep"])
+            raise ConfigError(f"unknown section [{name}] (allowed: {allowed})")
     sections = {n: _section(n, cls, raw.get(n, {})) for n, cls in SECTIONS.items()}
     sweep = raw.get("sweep", {})
     if not isinstance(sweep, dict):
         raise ConfigError("[sweep] must be a table")
-    return validate(Config(**sections, sweep=sweep))
+    cfg = validate(Config(**sections, sweep=sweep))
+    _check_task_keys(cfg, raw.get("task", {}))
+    return cfg
+
+
+def _written(cfg: Config, name: str) -> dict:
+    """Section `name` of cfg as a plain table: every field, [task] only its task's own."""
+    obj = getattr(cfg, name)
+    keep = _task_keys(cfg.env) if name == "task" else [f.name for f in dataclasses.fields(obj)]
+    return {k: getattr(obj, k) for k in keep}
 
 
 def as_raw(cfg: Config) -> dict:
-    """The [env], [td3], [train] sections as plain TOML-like tables (for from_dict)."""
-    raw = {n: dataclasses.asdict(getattr(cfg, n)) for n in SECTIONS}
+    """The [env], [td3], [train], [task] sections as plain TOML-like tables (for from_dict)."""
     return {
-        n: {k: list(v) if isinstance(v, tuple) else v for k, v in s.items()} for n, s in raw.items()
+        n: {k: list(v) if isinstance(v, tuple) else v for k, v in _written(cfg, n).items()}
+        for n in SECTIONS
     }
 
 
@@ -552,25 +604,28 @@ def with_values(cfg: Config, settings: dict[str, Any]) -> Config:
 def for_judging(trained: Config, overrides: typing.Sequence[str]) -> Config:
     """The config a trained policy is judged under: `trained` with `--set env.key=value`
     overrides of the episodes (masses, goal, engine, tolerances, ...), validated as any config.
-    Refuses, naming the field, a section other than [env] (training settings mean nothing to a
-    trained policy) and a new value of a `contract` field (what the policy observes or what its
-    action means: another observation or stiffness map is another policy)."""
+    Refuses, naming the field, a section other than [env] and [task] (training settings mean
+    nothing to a trained policy) and a new value of a `contract` field (what the policy
+    observes or what its action means: another observation or stiffness map is another
+    policy)."""
     raw = as_raw(trained)
     for text in overrides:
         section, key, value = parse_override(text)
-        if section != "env":
-            raise ConfigError(f"{section}.{key}: a trained policy is judged with [env] fields only")
-        field = fields().get(f"env.{key}")
+        if section not in ("env", "task"):
+            raise ConfigError(
+                f"{section}.{key}: a trained policy is judged with [env] and [task] fields only"
+            )
+        field = fields().get(f"{section}.{key}")
         if field is None:
             continue  # from_dict names it with the allowed keys
         if field.metadata["contract"]:
-            was = raw["env"][key]
+            was = raw[section][key]
             new = list(value) if isinstance(value, list | tuple) else value
             if new != was:
                 raise ConfigError(
-                    f"env.{key} = {toml_value(value)}: the policy was trained with "
-                    f"{toml_value(was)}, and env.{key} is part of what it observes or what its "
-                    f"action means (judge with the trained value)"
+                    f"{section}.{key} = {toml_value(value)}: the policy was trained with "
+                    f"{toml_value(was)}, and {section}.{key} is part of what it observes or "
+                    f"what its action means (judge with the trained value)"
                 )
     return from_dict(raw, overrides)
 
@@ -622,10 +677,11 @@ def to_toml(cfg: Config) -> str:
     """The resolved config (every field, defaults included) as TOML that `load` reads back."""
     out = []
     for name in SECTIONS:
+        table = _written(cfg, name)
+        if not table:
+            continue  # a task without settings of its own has no [task]
         out.append(f"[{name}]")
-        obj = getattr(cfg, name)
-        for f in dataclasses.fields(obj):
-            out.append(f"{f.name} = {toml_value(getattr(obj, f.name))}")
+        out += [f"{k} = {toml_value(v)}" for k, v in table.items()]
         out.append("")
     if cfg.sweep:
         out.append("[sweep]")

@@ -19,8 +19,9 @@ Ids: `vicjax/Lift-v0` (the thesis's lift: experiments/thesis/lift_vic_1_4kg.toml
 `vicjax/PrecisionLift-v0` (the precision lift as its REPORT kept it:
 experiments/precision_lift/torque_vic.toml), `vicjax/Place-v0` (the place task:
 experiments/place/torque_vic.toml) and `vicjax/Approach-v0` (the thesis's approach:
-experiments/thesis/approach_vic_1_4kg.toml). Every `[env]` field is a keyword (`engine="mjx"`,
-`mass_range=(4.0, 4.0)`, `obs="rich"`, ...), validated by the config's own rules: a wrong
+experiments/thesis/approach_vic_1_4kg.toml). Every `[env]` field and the task's own `[task]`
+settings are keywords (`engine="mjx"`, `mass_range=(4.0, 4.0)`, `obs="rich"`, Place-v0's
+`force_limit=30.0`, ...), validated by the config's own rules: a wrong
 keyword or value raises `vicjax.config.ConfigError` (a ValueError) naming the field.
 
 Semantics:
@@ -79,7 +80,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         goal="random", control_dt=0.1, physics_dt=0.002, episode_steps=50,
         mass_range=(1.0, 4.0), k_range=(0.0, 8000.0), k_fixed=4000.0, k_rot=50.0, xi=0.2,
         success_dist=0.01, end_on_success=False, hold_steps=10, hold_bonus=10.0,
-        stiffness_cost=1.0, place_depth=0.01, force_limit=20.0, force_cost=1.0,
+        stiffness_cost=1.0,
     ),
     "Approach-v0": dict(
         phase="approach", controller="vic", interface="admittance", obs="thesis",
@@ -107,7 +108,9 @@ def settings(preset: str, num_envs: int, kwargs: dict[str, Any]) -> vcfg.Config:
         )
     fields = {"engine": ENGINE, **PRESETS[preset], **kwargs, "num_envs": num_envs}
     fields = {k: list(v) if isinstance(v, tuple) else v for k, v in fields.items()}
-    return vcfg.from_dict({"env": fields})
+    # a keyword that is a task's own setting (the place task's force_limit, ...) is its [task]
+    task = {k: fields.pop(k) for k in list(fields) if k in vcfg.TASK_KEYS}
+    return vcfg.from_dict({"env": fields, "task": task})
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

@@ -46,7 +46,7 @@ class GymnaxEnv(environment.Environment):
     def __init__(self, ur5: vic_env.UR5Env, params: vic_env.EnvParams | None = None):
         super().__init__()
         self.ur5 = ur5
-        self._params = vic_env.EnvParams() if params is None else params
+        self._params = ur5.default_params() if params is None else params
 
     def __deepcopy__(self, memo):
         # gymnax's contract: an environment is pure functions, its state and params explicit.

@@ -27,6 +27,13 @@ resting height, so a bounce breaks it) within success_dist of the target in x an
 table's push has never exceeded the weight by more than force_limit. Held at the end is
 therefore: put down gently, in place, let go, and left there for the last hold_steps steps.
 The target is drawn in the cube's spawn box every episode (env.goal is not read).
+
+This file is also the pattern for a new task: a class (here on `LiftTask`) that declares its
+`name`, `phase`, `judged_by`, `runs_to_time_limit` and `comparison`; its scene `additions`; its
+own traced `settings` (`SETTINGS`: default, range, meaning; the config's [task] section, read
+by the step from `EnvParams.task`); and the hooks it changes (`start`, `setpoint`, `fingers`,
+`dropped`, `contact`, `within`, `reward`). Then one line in `vicjax.env.tasks._REGISTRY`, a
+config under experiments/, and its tests; nothing else names it.
 """
 
 from __future__ import annotations
@@ -44,8 +51,10 @@ from vicjax.env.tasks import (
     CUBE_SPAWN_HIGH,
     CUBE_SPAWN_LOW,
     LiftTask,
+    Setting,
     Start,
     precision_reward,
+    settings_params,
     uniform,
 )
 from vicjax.env.types import EnvConfig, EnvParams, Physics
@@ -63,6 +72,18 @@ TOUCH = "cube_touch"  # the sensor under the cube
 TOUCH_MARGIN, TOUCH_HALF_THICK = 0.003, 0.003
 
 
+# The task's own settings (the config's [task] section, `EnvParams.task`)
+SETTINGS = {
+    "place_depth": Setting(0.01, 0.0, 0.1, "m the set-down's setpoint lies below the cube's "
+                           "resting point"),
+    "force_limit": Setting(20.0, 0.0, 1e4, "N the table's push on the cube may exceed its "
+                           "weight (held needs it)"),
+    "force_cost": Setting(1.0, 0.0, 1e6, "cost per step per N of the push beyond weight + "
+                          "force_limit"),
+}  # fmt: skip
+PlaceParams = settings_params("PlaceParams", SETTINGS)
+
+
 def _touch(spec) -> None:
     robot.add_touch_under(spec, "cube", TOUCH, TOUCH_MARGIN, TOUCH_HALF_THICK)
 
@@ -78,6 +99,8 @@ class PlaceTask(LiftTask):
     runs_to_time_limit: ClassVar[bool] = True
     comparison: ClassVar[str] = "return"
     additions: ClassVar = staticmethod(_touch)
+    settings: ClassVar = SETTINGS
+    Params: ClassVar = PlaceParams
 
     @classmethod
     def from_config(cls, cfg: EnvConfig):
@@ -99,8 +122,9 @@ class PlaceTask(LiftTask):
         down, press, release, retreat = self.bounds()
         # the set-down: a ramp from the hover to place_depth below the rest, reached at `press`
         frac = jnp.clip((t - down + 1) / (press - down), 0.0, 1.0)
-        ramp = CARRY + frac * (-params.place_depth - CARRY)
-        late = jnp.where(t < release, -params.place_depth, jnp.where(t < retreat, 0.0, RETREAT))
+        ramp = CARRY + frac * (-params.task.place_depth - CARRY)
+        depth = params.task.place_depth
+        late = jnp.where(t < release, -depth, jnp.where(t < retreat, 0.0, RETREAT))
         dz = jnp.where(t < down, CARRY, jnp.where(t < press, ramp, late))
         return goal.at[2].add(jnp.asarray(dz, goal.dtype))
 
@@ -119,8 +143,9 @@ class PlaceTask(LiftTask):
         push = d.sensed[robot.sensor_adr(env.robot, TOUCH)]
         return push - mass * dyn.GRAVITY
 
-    def within(self, env: Rig, d: Physics, goal, diff, t, force_ok, params: EnvParams):
+    def within(self, env: Rig, d: Physics, goal, diff, t, peak_force, params: EnvParams):
         r = env.robot
+        force_ok = peak_force <= params.task.force_limit
         hover = jnp.linalg.norm(diff) <= params.success_dist
         cube = d.qpos[r.cube_qpos[:3]]
         off = cube - goal  # goal: the cube's centre resting on the target
@@ -132,5 +157,5 @@ class PlaceTask(LiftTask):
         """precision_reward's three terms (distance to x_d, a bonus per step that counts towards
         held, the stiffness cost) and a fourth, contact: -force_cost per N by which the table's
         push exceeded the weight by more than force_limit."""
-        over = jnp.maximum(force - params.force_limit, 0.0)
-        return precision_reward(diff, near, stiffness, params) - params.force_cost * over
+        over = jnp.maximum(force - params.task.force_limit, 0.0)
+        return precision_reward(diff, near, stiffness, params) - params.task.force_cost * over

@@ -9,13 +9,16 @@ environment's step never tests its name.
 Each task class also declares what the configuration, the trainer and the comparison ask of it
 (`name` and `phase`, the env.task and env.phase it answers to; `judged_by`, the metrics a
 baseline is chosen by, in order; `runs_to_time_limit`; `comparison`, the baselines a sweep's
-members are judged against), so nothing outside this module tests a task's name. `_REGISTRY`
-is the one registry: a new task is its class (in a module of its own, e.g. `vicjax.env.place`)
-and a line there.
+members are judged against), so nothing outside this module tests a task's name. A task's
+own traced settings (`settings`: each one's default, range and meaning) are declared by the task
+alone: the config reads them as its [task] section and the step finds them in `EnvParams.task`
+(the task's `Params`). `_REGISTRY` is the one registry: a new task is its class (in a module of
+its own, e.g. `vicjax.env.place`) and a line there.
 """
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import importlib
 from typing import ClassVar, NamedTuple
@@ -53,14 +56,35 @@ class Start(NamedTuple):
     grasp_z: jax.Array  # m, the TCP's height at the grasp (EnvState.grasp_z)
 
 
+class Setting(NamedTuple):
+    """One of a task's own traced settings, declared once: its default, its allowed range
+    [lo, hi] and what it means (the config's `task.<name>` field, `EnvParams.task.<name>`)."""
+
+    default: float
+    lo: float
+    hi: float
+    doc: str
+
+
+def settings_params(name: str, settings: dict[str, Setting]) -> type:
+    """The NamedTuple (a pytree, so a sweep may vmap it) holding a task's `settings` in
+    `EnvParams.task`, each defaulting to its declared default."""
+    defaults = tuple(s.default for s in settings.values())
+    return collections.namedtuple(name, tuple(settings), defaults=defaults)
+
+
 class TaskHooks:
     """What a task may change of an episode beyond its start and reward, as the lifts and the
-    approach have it: the scene as written, x_d = the goal throughout, the fingers left alone,
-    no contact measured, "held" within success_dist of x_d. A task overrides what is its own
-    (`vicjax.env.place`)."""
+    approach have it: the scene as written, no settings of its own, x_d = the goal throughout,
+    the fingers left alone, no contact measured, "held" within success_dist of x_d. A task
+    overrides what is its own (`vicjax.env.place`)."""
 
     # the task's own parts of the scene (`robot.load(additions=...)`); None: the scene as written
     additions: ClassVar = None
+    # the task's own traced settings (the config's [task] section) and their pytree; none
+    # here (EnvParams.task keeps its default, ())
+    settings: ClassVar[dict[str, Setting]] = {}
+    Params: ClassVar = None
 
     @staticmethod
     def setpoint(goal, t, params: EnvParams):
@@ -78,8 +102,9 @@ class TaskHooks:
         return jnp.zeros((), d.qpos.dtype)
 
     @staticmethod
-    def within(env: Rig, d: Physics, goal, diff, t, force_ok, params: EnvParams):
-        """Step t counts towards "held": the TCP within success_dist of x_d."""
+    def within(env: Rig, d: Physics, goal, diff, t, peak_force, params: EnvParams):
+        """Step t counts towards "held": the TCP within success_dist of x_d (`peak_force`, the
+        largest `contact` of the episode so far, is for a task that limits it)."""
         return jnp.linalg.norm(diff) <= params.success_dist
 
 

@@ -186,12 +186,9 @@ class EnvParams(NamedTuple):
     # success_dist, minus stiffness_cost per step per kN/m of the mean translational K
     hold_bonus: float = 10.0
     stiffness_cost: float = 1.0
-    # The place task's (env.task = "place", `vicjax.env.place`): the set-down's setpoint lies
-    # place_depth below the cube's resting point; the table's push on the cube may exceed its
-    # weight by force_limit, and every N beyond costs force_cost per step
-    place_depth: float = 0.01  # m
-    force_limit: float = 20.0  # N
-    force_cost: float = 1.0  # per N per step
+    # The task's own settings (its `Params`, declared by the task: `TaskHooks.settings`); a
+    # task without settings of its own reads nothing here
+    task: Any = ()
 
 
 class StepMetrics(NamedTuple):

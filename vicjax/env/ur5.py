@@ -100,6 +100,11 @@ class UR5Env(Environment):
             cfg=cfg, robot=rob, task=task, interface=make_interface(cfg), engine=engine.create(rob)
         )
 
+    def default_params(self) -> EnvParams:
+        """EnvParams' defaults, the task's own settings at the task's (`TaskHooks.settings`)."""
+        own = self.task.Params
+        return EnvParams() if own is None else EnvParams(task=own())
+
     def run_on(self, params: EnvParams):
         """The thesis's episode ends at its first arrival (env.end_on_success); an evaluation
         runs it on to the time limit so that its held success can say whether it stayed."""
@@ -180,8 +185,7 @@ class UR5Env(Environment):
         dropped = ~diverged & task.dropped(self, d, p, state.t, params)
         force = jnp.where(diverged, 0.0, task.contact(self, d, state.mass))
         peak_force = jnp.maximum(state.peak_force, force)
-        force_ok = peak_force <= params.force_limit
-        within = task.within(self, d, state.goal, diff, state.t, force_ok, params)
+        within = task.within(self, d, state.goal, diff, state.t, peak_force, params)
         near = within & ~dropped & ~diverged
         arrived = near & ~state.reached  # the first entry: the thesis's bonus, once
         k = self.interface.stiffness(params.controller, action, params)
