@@ -2,6 +2,8 @@
 and per-mass oracle are known in closed form (tests/fakes.py MassFakeEnv), and its place in a
 sweep. No MuJoCo: the comparison's bookkeeping, not the physics."""
 
+import json
+
 import jax
 import numpy as np
 import pytest
@@ -183,6 +185,34 @@ def test_searched_baselines_choose_on_selection_and_judge_on_test_episodes():
     )  # fmt: skip
     for k, v in res["test"].items():
         np.testing.assert_array_equal(again["test"][k]["reward"], v["reward"])
+    # stopped mid-search (after the schedule's second batch) and resumed from what was saved
+    # (through JSON): the same choices, and no batch searched twice
+    saved, seen = [], []
+
+    class Stop(Exception):
+        pass
+
+    def stop_in_schedule(c):
+        saved.append(json.loads(json.dumps(c)))
+        p = c.get(compare.PARTIAL, {})
+        if "schedule" in p and p["schedule"]["state"]["batches"] == 2:
+            raise Stop
+
+    with pytest.raises(Stop):
+        compare.search_choices(sel_eps, [300.0, 900.0, 300.0], 2, 1.0, 64, None,
+                               stop_in_schedule, ())  # fmt: skip
+    assert set(saved[-1]) == {"constant", compare.PARTIAL}
+    resumed = compare.search_choices(sel_eps, [300.0, 900.0, 300.0], 2, 1.0, 64, saved[-1],
+                                     seen.append, ())  # fmt: skip
+    assert compare.PARTIAL not in resumed and compare.PARTIAL not in seen[-1]
+    for k in ("constant", "schedule"):
+        a, b = resumed[k], ch[k]
+        assert a["stiffness_n_per_m"] == b["stiffness_n_per_m"], k
+        assert (a["evals"], a["batches"], a["selection_return"]) == (
+            b["evals"], b["batches"], b["selection_return"])  # fmt: skip
+    batches = [c[compare.PARTIAL]["schedule"]["state"]["batches"]
+               for c in seen if compare.PARTIAL in c]  # fmt: skip
+    assert batches and batches[0] == 3  # the resume's first batch is the schedule's third
     # one oracle asked for: the other is neither searched nor judged; an unknown one refused
     one = compare.searched_baselines(
         sel_eps, test, [300.0, 900.0, 300.0], segments=2, bin_kg=1.0, per_bin=64,

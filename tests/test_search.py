@@ -58,3 +58,31 @@ def test_compass_stays_in_the_box_and_in_its_budget():
         compass(lambda p: np.zeros(len(p) + 1), [0.0], 1.0, 0.1, -1.0, 1.0)
     with pytest.raises(ValueError, match="outside"):
         compass(evaluate, [11.0], 1.0, 0.1, -10.0, 10.0)
+
+
+def test_a_search_stopped_after_any_batch_resumes_to_the_same_result():
+    """The state `on_batch` hands out (through JSON, as the verdict saves it), given back as
+    `resume`, finishes exactly as the uninterrupted search: the same point, value, counts
+    and path, and no point scored twice. Catches a resume that restarts the step size (it
+    would rescore and wander), forgets the points already scored, or loses the start value;
+    and a state from another search taken for this one."""
+    import json
+
+    f = lambda x: -np.sum((x - np.array([0.3, -1.7, 2.2])) ** 2)  # noqa: E731
+    full = compass(_recording(f)[0], [0.0] * 3, 1.0, 0.05, -3.0, 3.0)
+    states = []
+    compass(_recording(f)[0], [0.0] * 3, 1.0, 0.05, -3.0, 3.0, on_batch=states.append)
+    assert len(states) == full.batches - 1  # one after every batch but the start's
+    for cut in (0, len(states) // 2, len(states) - 1):
+        saved = json.loads(json.dumps(states[cut].as_dict()))
+        evaluate, calls = _recording(f)
+        res = compass(evaluate, [0.0] * 3, 1.0, 0.05, -3.0, 3.0, resume=saved)
+        np.testing.assert_array_equal(res.x, full.x)
+        assert (res.value, res.start_value, res.evals, res.batches) == (
+            full.value, full.start_value, full.evals, full.batches)  # fmt: skip
+        assert [v for _, v in res.path] == [v for _, v in full.path]
+        again = {tuple(p) for c in calls for p in c}
+        assert not again & {tuple(p) for p in saved["seen"]}  # nothing scored twice
+        assert sum(len(c) for c in calls) == full.evals - saved["evals"]
+    with pytest.raises(ValueError, match="another search"):
+        compass(_recording(f)[0], [1.0] * 3, 1.0, 0.05, -3.0, 3.0, resume=states[0].as_dict())

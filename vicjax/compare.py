@@ -279,6 +279,7 @@ def judge(own: dict, baselines: dict, mass: np.ndarray) -> dict:
 # ---- the searched baselines (issue 32) -------------------------------------------------------
 # The compass search's first step and resolution, N/m: the study's grid stepped 1000 N/m.
 ORACLES = ("constant", "schedule")  # the per-mass oracles a verdict may search and judge
+PARTIAL = "partial"  # search_choices' key for the state of a search stopped mid-way
 SEARCH_STEP = 1000.0
 SEARCH_MIN_STEP = 50.0
 
@@ -391,11 +392,20 @@ class Episodes:
 
 
 def search_schedule(
-    episodes: Episodes, start_k, segments: int = 1, step=SEARCH_STEP, min_step=SEARCH_MIN_STEP
+    episodes: Episodes,
+    start_k,
+    segments: int = 1,
+    step=SEARCH_STEP,
+    min_step=SEARCH_MIN_STEP,
+    resume: dict | None = None,
+    on_batch=None,
 ) -> dict:
     """The (segments, 3) open-loop stiffness schedule (segments = 1: a constant, K_x, K_y,
     K_z untied) with the highest mean return on `episodes`, found by `search.compass` from
-    `start_k` ((3,) or (segments, 3), N/m) over the law's K range (`Episodes.k_box`)."""
+    `start_k` ((3,) or (segments, 3), N/m) over the law's K range (`Episodes.k_box`).
+    Resumable: `on_batch(partial)` gets {"state": the compass state, "seconds": so far} after
+    every batch, and `resume=partial` goes on from it (the seconds of an interrupted batch
+    are lost, not counted)."""
     lo, hi = episodes.k_box()
     x0 = np.broadcast_to(np.asarray(start_k, np.float64), (segments, 3)).reshape(-1)
 
@@ -403,7 +413,14 @@ def search_schedule(
         return episodes.scores(points.reshape(len(points), segments, 3), width=2 * x0.size)
 
     t0 = time.perf_counter()
-    res = search.compass(evaluate, np.clip(x0, lo, hi), step, min_step, lo, hi)
+    before = float(resume["seconds"]) if resume else 0.0
+
+    def batch(state):
+        if on_batch is not None:
+            on_batch({"state": state.as_dict(), "seconds": before + time.perf_counter() - t0})
+
+    res = search.compass(evaluate, np.clip(x0, lo, hi), step, min_step, lo, hi, on_batch=batch,
+                         resume=resume["state"] if resume else None)  # fmt: skip
     return {
         "stiffness_n_per_m": res.x.reshape(segments, 3).tolist(),
         "selection_return": res.value,
@@ -411,12 +428,8 @@ def search_schedule(
         "evals": res.evals,
         "batches": res.batches,
         "episode_rounds": res.evals * math.ceil(episodes.n / episodes.progs.spec.num_envs),
-        "seconds": time.perf_counter() - t0,
+        "seconds": before + time.perf_counter() - t0,
     }
-
-
-def _bin_search(part: Episodes, span: list, start) -> dict:
-    return {"mass_kg": span, **search_schedule(part, start, len(start))}
 
 
 def oracle_edges(selection: Episodes, bin_kg: float) -> np.ndarray:
@@ -447,20 +460,34 @@ def search_choices(
     """The choices of `searched_baselines`, made on `selection` (and `per_bin` for the
     oracles): "constant", "schedule", and "constant_oracle/B", "schedule_oracle/B" per mass
     bin B (for the `oracles` asked). Resumable: `chosen` holds choices made before, which are
-    not searched again; `on_choice(chosen)` is called after every new one (to save it)."""
+    not searched again, and under PARTIAL the state of a search stopped mid-way, which goes
+    on from there; `on_choice(chosen)` is called after every new choice and every batch of a
+    search (to save it; PARTIAL is in it while a search is unfinished)."""
     per_bin = _per_bin_episodes(selection, per_bin)
     chosen = dict(chosen or {})
+    partial = dict(chosen.pop(PARTIAL, {}))
+
+    def saved():
+        return {**chosen, PARTIAL: dict(partial)} if partial else dict(chosen)
 
     def choose(name, fn):
         if name not in chosen:
-            chosen[name] = fn()
+
+            def on_batch(p):
+                partial[name] = p
+                if on_choice is not None:
+                    on_choice(saved())
+
+            chosen[name] = fn(resume=partial.get(name), on_batch=on_batch)
+            partial.pop(name, None)
             if on_choice is not None:
-                on_choice(chosen)
+                on_choice(saved())
         return chosen[name]
 
-    choose("constant", lambda: search_schedule(selection, start_k, 1))
+    choose("constant", lambda **kw: search_schedule(selection, start_k, 1, **kw))
     best = chosen["constant"]["stiffness_n_per_m"]
-    choose("schedule", lambda: search_schedule(selection, np.repeat(best, segments, 0), segments))
+    start = np.repeat(best, segments, 0)
+    choose("schedule", lambda **kw: search_schedule(selection, start, segments, **kw))
     edges = oracle_edges(selection, bin_kg)
     for name in _checked(oracles):
         start = chosen[name]["stiffness_n_per_m"]
@@ -471,8 +498,8 @@ def search_choices(
     return chosen
 
 
-def _bin_search(part: Episodes, span: list, start) -> dict:
-    return {"mass_kg": span, **search_schedule(part, start, len(start))}
+def _bin_search(part: Episodes, span: list, start, **resumable) -> dict:
+    return {"mass_kg": span, **search_schedule(part, start, len(start), **resumable)}
 
 
 def _checked(oracles) -> tuple[str, ...]:

@@ -11,6 +11,11 @@ it moves only to a strictly better point, so its result is never worse than its 
 The search: from `x0` with step `step` (per dimension), score the 2 D neighbours x +- step e_i
 (clipped to the box); move to the best if it beats the current point, otherwise halve the
 step; stop when every step is below `min_step` or `max_evals` points were scored.
+
+A search can be stopped and resumed: `on_batch(state)` receives its whole state
+(`CompassState`, plain lists: JSON as it is) after every batch, and `compass(..., resume=state)`
+goes on from it exactly as the uninterrupted search would have (a schedule search of 30
+dimensions outlasts one sitting of a 2-core CPU).
 """
 
 from __future__ import annotations
@@ -19,6 +24,23 @@ import dataclasses
 from collections.abc import Callable
 
 import numpy as np
+
+
+@dataclasses.dataclass(frozen=True)
+class CompassState:
+    """Everything a compass search carries from one batch to the next, as plain lists."""
+
+    x: list  # the current (best) point
+    value: float
+    step: list
+    start_value: float
+    evals: int
+    batches: int
+    path: list  # [[x, value], ...]
+    seen: list  # every point scored (never scored twice)
+
+    def as_dict(self) -> dict:
+        return dataclasses.asdict(self)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -39,8 +61,11 @@ def compass(
     lo,
     hi,
     max_evals: int = 10_000,
+    on_batch: Callable[[CompassState], None] | None = None,
+    resume: CompassState | dict | None = None,
 ) -> SearchResult:
-    """Compass search of `evaluate` over the box [lo, hi] (see the module docstring)."""
+    """Compass search of `evaluate` over the box [lo, hi] (see the module docstring);
+    `on_batch` and `resume` make it resumable."""
     x = np.asarray(x0, np.float64).copy()
     d = x.size
     step = np.broadcast_to(np.asarray(step, np.float64), (d,)).copy()
@@ -58,10 +83,24 @@ def compass(
             raise ValueError(f"evaluate returned shape {v.shape} for {len(points)} points")
         return v
 
-    value = float(score(x[None])[0])
-    start, evals, batches = value, 1, 1
-    path = [(x.copy(), value)]
-    seen = {tuple(x)}
+    def state() -> CompassState:
+        path_ = [[p.tolist(), v] for p, v in path]
+        return CompassState(x.tolist(), value, step.tolist(), start, evals, batches, path_,
+                            [[float(c) for c in p] for p in seen])  # fmt: skip
+
+    if resume is None:
+        value = float(score(x[None])[0])
+        start, evals, batches = value, 1, 1
+        path = [(x.copy(), value)]
+        seen = {tuple(x)}
+    else:
+        r = resume if isinstance(resume, CompassState) else CompassState(**resume)
+        if not np.array_equal(np.asarray(r.path[0][0], np.float64), x):
+            raise ValueError("compass: resume is another search's state (another x0)")
+        x, value, step = np.asarray(r.x, np.float64), float(r.value), np.asarray(r.step)
+        start, evals, batches = float(r.start_value), int(r.evals), int(r.batches)
+        path = [(np.asarray(p, np.float64), float(v)) for p, v in r.path]
+        seen = {tuple(float(c) for c in p) for p in r.seen}
     while np.any(step >= min_step) and evals < max_evals:
         cand = []
         for i in range(d):
@@ -86,4 +125,6 @@ def compass(
             path.append((x.copy(), value))
         else:
             step = step / 2.0
+        if on_batch is not None:
+            on_batch(state())
     return SearchResult(x, value, start, evals, batches, tuple(path))

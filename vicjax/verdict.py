@@ -16,12 +16,12 @@ adds) -> learned policy (what feedback adds beyond both).
 
 Selection, per-bin and test episodes come from keys drawn for this module and used nowhere
 else (SELECTION_SEED, PER_BIN_SEED, TEST_SEED), never from a run's seed. The searches are
-resumable: every choice is saved to OUT/search.json as it is made, and a second call goes on
-from it. Costs (seconds, evaluations, episode rounds) are in the JSON. `--oracles` names the
-per-mass oracles to search and judge (a verdict can be judged before the costlier schedule
-oracle is searched: its ladder step is then left out); `--search-only` stops after the
-choices. Each compass batch of schedules plays its rounds in one vmapped call
-(`compare.Episodes.scores`)."""
+resumable: every choice, and the state of a search in flight after each of its batches, is
+saved to OUT/search.json, and a second call goes on from it. Costs (seconds, evaluations,
+episode rounds) are in the JSON. `--oracles` names the per-mass oracles to search and judge
+(a verdict can be judged before the costlier schedule oracle is searched: its ladder step is
+then left out); `--search-only` stops after the choices. Each compass batch of schedules
+plays its rounds in one vmapped call (`compare.Episodes.scores`)."""
 
 from __future__ import annotations
 
@@ -226,7 +226,13 @@ def main(argv=None) -> int:
 
     def save(c):
         search_path.write_text(json.dumps(c, indent=1) + "\n")
-        print(f"  chose {list(c)[-1]}: {len(c)} choices saved", flush=True)
+        done = [k for k in c if k != compare.PARTIAL]
+        going = {k: v["state"]["batches"] for k, v in c.get(compare.PARTIAL, {}).items()}
+        if going:  # a batch of a search in flight
+            print(f"  searching {', '.join(f'{k} (batch {b})' for k, b in going.items())}: "
+                  f"{len(done)} choices saved", flush=True)  # fmt: skip
+        else:
+            print(f"  chose {done[-1]}: {len(done)} choices saved", flush=True)
 
     sel = episodes(cfg, SELECTION_SEED, args.selection_episodes)
     per_bin = episodes(cfg, PER_BIN_SEED, args.per_bin_episodes)
