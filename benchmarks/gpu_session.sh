@@ -13,6 +13,10 @@
 #                                                # the host's CPU threads (C engine), resumable
 #   bash benchmarks/gpu_session.sh place-study   # issue 34: the place study (5 seeds, baselines)
 #                                                # on the host's CPU threads (C engine), resumable
+#   bash benchmarks/gpu_session.sh verdict-search LIMIT STUDY VERDICT_DIR [verdict args]
+#                                                # a verdict's searches (C engine) on the host's
+#                                                # threads, resumable batch by batch; its
+#                                                # search.json comes back in $OUT
 #   bash benchmarks/gpu_session.sh lift-video    # train lift_vic, evaluate it, render its GIF,
 #                                                # then training throughput at 4096 envs
 #   bash benchmarks/gpu_session.sh law-switch    # issue 20: the arm model's law inputs against
@@ -104,6 +108,13 @@ precision-seeds)
         --set 'sweep.seeds=[5,6,7,8,9]' --set train.baselines=false --out /tmp/pls --resume \
         2>&1 | quiet | tee -a "$out/seeds59.log" | tail -30
     tar -czf "$out/seeds59.tar.gz" --exclude=partial -C /tmp pls
+    ;;
+verdict-search)
+    limit=$2 study=$3 dir=$4
+    shift 4
+    JAX_PLATFORMS=cpu timeout "$limit" python3 -m vicjax.verdict "$study" --out "$dir" \
+        --search-only "$@" 2>&1 | quiet | tee -a "$out/verdict_search.log" | tail -40
+    cp "$dir/search.json" "$out/search.json"
     ;;
 place-study)
     # the place study as its config runs it (C engine, CPU JAX) on the host's 16 threads; a call
