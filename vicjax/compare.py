@@ -416,10 +416,10 @@ def search_schedule(
     before = float(resume["seconds"]) if resume else 0.0
 
     def batch(state):
-        if on_batch is not None:
-            on_batch({"state": state.as_dict(), "seconds": before + time.perf_counter() - t0})
+        on_batch({"state": state.as_dict(), "seconds": before + time.perf_counter() - t0})
 
-    res = search.compass(evaluate, np.clip(x0, lo, hi), step, min_step, lo, hi, on_batch=batch,
+    res = search.compass(evaluate, np.clip(x0, lo, hi), step, min_step, lo, hi,
+                         on_batch=batch if on_batch is not None else None,
                          resume=resume["state"] if resume else None)  # fmt: skip
     return {
         "stiffness_n_per_m": res.x.reshape(segments, 3).tolist(),

@@ -173,9 +173,10 @@ def _task_section() -> type:
     `_check_task_keys`); the others keep their defaults and are never written."""
     owner: dict[str, str] = {}
     specs = []
+    env_fields = {f.name for f in dataclasses.fields(EnvSection)}
     for cls in vic_env.task_classes():
         for name, st in cls.settings.items():
-            if name in {f.name for f in dataclasses.fields(EnvSection)}:
+            if name in env_fields:
                 raise TypeError(f"task setting {name!r} of {cls.name}: an [env] field's name")
             if name in owner and owner[name] != cls.name:
                 raise TypeError(
@@ -345,9 +346,7 @@ class Config:
         """The chosen task's own settings as its pytree (`EnvParams.task`; a task without
         settings of its own has EnvParams' default, (), so both build one program)."""
         cls = vic_env.task_class(self.env.phase, self.env.task)
-        if not cls.settings:
-            return ()
-        return cls.Params(**{name: getattr(self.task, name) for name in cls.settings})
+        return cls.own_params(**{name: getattr(self.task, name) for name in cls.settings})
 
     def host(self, *, seed: bool = True) -> tuple:
         """The `host` fields as (key, value) pairs (without the seed if seed=False)."""

@@ -122,8 +122,8 @@ class PlaceTask(LiftTask):
         down, press, release, retreat = self.bounds()
         # the set-down: a ramp from the hover to place_depth below the rest, reached at `press`
         frac = jnp.clip((t - down + 1) / (press - down), 0.0, 1.0)
-        ramp = CARRY + frac * (-params.task.place_depth - CARRY)
         depth = params.task.place_depth
+        ramp = CARRY + frac * (-depth - CARRY)
         late = jnp.where(t < release, -depth, jnp.where(t < retreat, 0.0, RETREAT))
         dz = jnp.where(t < down, CARRY, jnp.where(t < press, ramp, late))
         return goal.at[2].add(jnp.asarray(dz, goal.dtype))

@@ -86,6 +86,12 @@ class TaskHooks:
     settings: ClassVar[dict[str, Setting]] = {}
     Params: ClassVar = None
 
+    @classmethod
+    def own_params(cls, **values):
+        """`EnvParams.task` for this task: its settings (the declared default where `values`
+        names none) as its Params, or () for a task without settings of its own."""
+        return cls.Params(**values) if cls.settings else ()
+
     @staticmethod
     def setpoint(goal, t, params: EnvParams):
         """The law's x_d at step t: the goal throughout."""

@@ -102,8 +102,7 @@ class UR5Env(Environment):
 
     def default_params(self) -> EnvParams:
         """EnvParams' defaults, the task's own settings at the task's (`TaskHooks.settings`)."""
-        own = self.task.Params
-        return EnvParams() if own is None else EnvParams(task=own())
+        return EnvParams(task=self.task.own_params())
 
     def run_on(self, params: EnvParams):
         """The thesis's episode ends at its first arrival (env.end_on_success); an evaluation
