@@ -17,6 +17,9 @@
 #                                                # a verdict's searches (C engine) on the host's
 #                                                # threads, resumable batch by batch; its
 #                                                # search.json comes back in $OUT
+#   bash benchmarks/gpu_session.sh verdict-search-mjx LIMIT STUDY VERDICT_DIR [verdict args]
+#                                                # the same searches in MJX on the GPU (each
+#                                                # choice records its engine)
 #   bash benchmarks/gpu_session.sh lift-video    # train lift_vic, evaluate it, render its GIF,
 #                                                # then training throughput at 4096 envs
 #   bash benchmarks/gpu_session.sh law-switch    # issue 20: the arm model's law inputs against
@@ -114,6 +117,13 @@ verdict-search)
     shift 4
     JAX_PLATFORMS=cpu timeout "$limit" python3 -m vicjax.verdict "$study" --out "$dir" \
         --search-only "$@" 2>&1 | quiet | tee -a "$out/verdict_search.log" | tail -40
+    cp "$dir/search.json" "$out/search.json"
+    ;;
+verdict-search-mjx)
+    limit=$2 study=$3 dir=$4
+    shift 4
+    timeout "$limit" python3 -m vicjax.verdict "$study" --out "$dir" --search-only \
+        --search-engine mjx "$@" 2>&1 | quiet | tee -a "$out/verdict_search.log" | tail -40
     cp "$dir/search.json" "$out/search.json"
     ;;
 place-study)

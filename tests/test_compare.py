@@ -213,6 +213,14 @@ def test_searched_baselines_choose_on_selection_and_judge_on_test_episodes():
     batches = [c[compare.PARTIAL]["schedule"]["state"]["batches"]
                for c in seen if compare.PARTIAL in c]  # fmt: skip
     assert batches and batches[0] == 3  # the resume's first batch is the schedule's third
+    # with the pattern move (the searches of a many-segment schedule): the same choices to the
+    # search's resolution, each recording how and in which engine it was made. Catches the
+    # flag lost on its way down to the compass.
+    pat = compare.search_choices(sel_eps, [300.0, 900.0, 300.0], 2, 1.0, 64, None, None, (),
+                                 pattern=True)  # fmt: skip
+    assert pat["schedule"]["pattern"] and not ch["schedule"]["pattern"]
+    np.testing.assert_allclose(pat["schedule"]["stiffness_n_per_m"], want, atol=2 * tol)
+    assert pat["schedule"]["engine"] == ch["schedule"]["engine"] == spec.env.engine
     # one oracle asked for: the other is neither searched nor judged; an unknown one refused
     one = compare.searched_baselines(
         sel_eps, test, [300.0, 900.0, 300.0], segments=2, bin_kg=1.0, per_bin=64,

@@ -60,23 +60,26 @@ def test_compass_stays_in_the_box_and_in_its_budget():
         compass(evaluate, [11.0], 1.0, 0.1, -10.0, 10.0)
 
 
-def test_a_search_stopped_after_any_batch_resumes_to_the_same_result():
+@pytest.mark.parametrize("pattern", [False, True])
+def test_a_search_stopped_after_any_batch_resumes_to_the_same_result(pattern):
     """The state `on_batch` hands out (through JSON, as the verdict saves it), given back as
     `resume`, finishes exactly as the uninterrupted search: the same point, value, counts
     and path, and no point scored twice. Catches a resume that restarts the step size (it
-    would rescore and wander), forgets the points already scored, or loses the start value;
-    and a state from another search taken for this one."""
+    would rescore and wander), forgets the points already scored, or loses the start value
+    (or, with the pattern move, the move the next batch scores); and a state from another
+    search (another start, or the other kind) taken for this one."""
     import json
 
     f = lambda x: -np.sum((x - np.array([0.3, -1.7, 2.2])) ** 2)  # noqa: E731
-    full = compass(_recording(f)[0], [0.0] * 3, 1.0, 0.05, -3.0, 3.0)
+    full = compass(_recording(f)[0], [0.0] * 3, 1.0, 0.05, -3.0, 3.0, pattern=pattern)
     states = []
-    compass(_recording(f)[0], [0.0] * 3, 1.0, 0.05, -3.0, 3.0, on_batch=states.append)
+    compass(_recording(f)[0], [0.0] * 3, 1.0, 0.05, -3.0, 3.0, on_batch=states.append,
+            pattern=pattern)  # fmt: skip
     assert len(states) == full.batches - 1  # one after every batch but the start's
     for cut in (0, len(states) // 2, len(states) - 1):
         saved = json.loads(json.dumps(states[cut].as_dict()))
         evaluate, calls = _recording(f)
-        res = compass(evaluate, [0.0] * 3, 1.0, 0.05, -3.0, 3.0, resume=saved)
+        res = compass(evaluate, [0.0] * 3, 1.0, 0.05, -3.0, 3.0, resume=saved, pattern=pattern)
         np.testing.assert_array_equal(res.x, full.x)
         assert (res.value, res.start_value, res.evals, res.batches) == (
             full.value, full.start_value, full.evals, full.batches)  # fmt: skip
@@ -84,5 +87,43 @@ def test_a_search_stopped_after_any_batch_resumes_to_the_same_result():
         again = {tuple(p) for c in calls for p in c}
         assert not again & {tuple(p) for p in saved["seen"]}  # nothing scored twice
         assert sum(len(c) for c in calls) == full.evals - saved["evals"]
+    if pattern:
+        assert any(st.pending is not None for st in states)  # the move was carried over
     with pytest.raises(ValueError, match="another search"):
-        compass(_recording(f)[0], [1.0] * 3, 1.0, 0.05, -3.0, 3.0, resume=states[0].as_dict())
+        compass(_recording(f)[0], [1.0] * 3, 1.0, 0.05, -3.0, 3.0, resume=states[0].as_dict(),
+                pattern=pattern)  # fmt: skip
+    with pytest.raises(ValueError, match=f"pattern={pattern}"):
+        compass(_recording(f)[0], [0.0] * 3, 1.0, 0.05, -3.0, 3.0, resume=states[0].as_dict(),
+                pattern=not pattern)  # fmt: skip
+
+
+def test_the_pattern_move_climbs_many_coordinates_a_batch():
+    """30 dimensions (a 10-segment schedule's), a separable concave objective: with the
+    pattern move the search ends at the same peak (to min_step) in under half the plain
+    search's batches; each batch after the first holds the 2 D neighbours not yet scored and
+    one point more,
+    which is x plus every coordinate's better neighbour that beat x in the batch before.
+    Catches a pattern move built from neighbours that lost (a sign flipped: it is never
+    taken, and the batches do not fall), one of a single coordinate, and a move scored
+    without its neighbours."""
+    peak = np.linspace(500.0, 5500.0, 30)
+    f = lambda x: -np.sum(((x - peak) / 1000.0) ** 2)  # noqa: E731
+    plain = compass(_recording(f)[0], [3000.0] * 30, 1000.0, 50.0, 0.0, 8000.0)
+    evaluate, calls = _recording(f)
+    res = compass(evaluate, [3000.0] * 30, 1000.0, 50.0, 0.0, 8000.0, pattern=True)
+    for r in (plain, res):
+        assert np.all(np.abs(r.x - peak) <= 50.0), r.x
+    assert res.batches < plain.batches / 2, (res.batches, plain.batches)
+    assert res.value >= plain.value - 1e-9
+    first, second = calls[1], calls[2]  # calls[0] is the start alone
+    assert len(first) == 60 and len(second) == 59 + 1  # x's neighbour back to x0 was scored
+    x0 = np.full(30, 3000.0)
+    scores = np.array([f(p) for p in first])
+    expected = x0.copy()
+    for i in range(30):
+        ups = [(s, p[i]) for p, s in zip(first, scores, strict=True) if p[i] != x0[i]]
+        best_s, best_x = max(ups)
+        if best_s > f(x0):
+            expected[i] = best_x
+    np.testing.assert_array_equal(second[-1], expected)
+    assert np.count_nonzero(expected != x0) >= 2

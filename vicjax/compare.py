@@ -399,18 +399,21 @@ def search_schedule(
     min_step=SEARCH_MIN_STEP,
     resume: dict | None = None,
     on_batch=None,
+    pattern: bool = False,
 ) -> dict:
     """The (segments, 3) open-loop stiffness schedule (segments = 1: a constant, K_x, K_y,
-    K_z untied) with the highest mean return on `episodes`, found by `search.compass` from
-    `start_k` ((3,) or (segments, 3), N/m) over the law's K range (`Episodes.k_box`).
+    K_z untied) with the highest mean return on `episodes`, found by `search.compass` (with
+    its pattern move if `pattern`) from `start_k` ((3,) or (segments, 3), N/m) over the law's
+    K range (`Episodes.k_box`).
     Resumable: `on_batch(partial)` gets {"state": the compass state, "seconds": so far} after
     every batch, and `resume=partial` goes on from it (the seconds of an interrupted batch
     are lost, not counted)."""
     lo, hi = episodes.k_box()
     x0 = np.broadcast_to(np.asarray(start_k, np.float64), (segments, 3)).reshape(-1)
 
-    def evaluate(points):  # a compass batch is at most 2 x D points
-        return episodes.scores(points.reshape(len(points), segments, 3), width=2 * x0.size)
+    def evaluate(points):  # a compass batch is at most 2 x D points (and the pattern move)
+        width = 2 * x0.size + int(pattern)
+        return episodes.scores(points.reshape(len(points), segments, 3), width=width)
 
     t0 = time.perf_counter()
     before = float(resume["seconds"]) if resume else 0.0
@@ -420,7 +423,7 @@ def search_schedule(
 
     res = search.compass(evaluate, np.clip(x0, lo, hi), step, min_step, lo, hi,
                          on_batch=batch if on_batch is not None else None,
-                         resume=resume["state"] if resume else None)  # fmt: skip
+                         resume=resume["state"] if resume else None, pattern=pattern)  # fmt: skip
     return {
         "stiffness_n_per_m": res.x.reshape(segments, 3).tolist(),
         "selection_return": res.value,
@@ -429,6 +432,8 @@ def search_schedule(
         "batches": res.batches,
         "episode_rounds": res.evals * math.ceil(episodes.n / episodes.progs.spec.num_envs),
         "seconds": before + time.perf_counter() - t0,
+        "pattern": pattern,
+        "engine": episodes.progs.spec.env.engine,
     }
 
 
@@ -456,10 +461,12 @@ def search_choices(
     chosen: dict | None = None,
     on_choice=None,
     oracles: tuple[str, ...] = ORACLES,
+    pattern: bool = False,
 ) -> dict:
     """The choices of `searched_baselines`, made on `selection` (and `per_bin` for the
     oracles): "constant", "schedule", and "constant_oracle/B", "schedule_oracle/B" per mass
-    bin B (for the `oracles` asked). Resumable: `chosen` holds choices made before, which are
+    bin B (for the `oracles` asked), each search made now with the pattern move if `pattern`
+    (a choice records its own). Resumable: `chosen` holds choices made before, which are
     not searched again, and under PARTIAL the state of a search stopped mid-way, which goes
     on from there; `on_choice(chosen)` is called after every new choice and every batch of a
     search (to save it; PARTIAL is in it while a search is unfinished)."""
@@ -478,7 +485,7 @@ def search_choices(
                 if on_choice is not None:
                     on_choice(saved())
 
-            chosen[name] = fn(resume=partial.get(name), on_batch=on_batch)
+            chosen[name] = fn(resume=partial.get(name), on_batch=on_batch, pattern=pattern)
             partial.pop(name, None)
             if on_choice is not None:
                 on_choice(saved())
@@ -536,6 +543,7 @@ def searched_baselines(
     chosen: dict | None = None,
     on_choice=None,
     oracles: tuple[str, ...] = ORACLES,
+    pattern: bool = False,
 ) -> dict:
     """The strongest baselines without feedback, chosen on `selection` and judged on `test`
     (episodes no choice was made on): the best constant (searched, untied), the best open-loop
@@ -544,7 +552,7 @@ def searched_baselines(
     episodes of their own (an Episodes whose masses are set per bin), or a count of the
     selection's; on the test episodes each episode takes its bin's choice, in one pass).
     Per-episode test outcomes under "test", every choice and its cost under "chosen";
-    resumable (`search_choices`)."""
+    resumable, searched with the pattern move if `pattern` (`search_choices`)."""
     per_bin = _per_bin_episodes(selection, per_bin)
     for name, eps in (("baselines", selection), ("oracles", per_bin)):
         if np.array_equal(np.asarray(eps.key), np.asarray(test.key)):
@@ -552,7 +560,7 @@ def searched_baselines(
                 f"the {name} must be judged on other episodes than they were chosen on"
             )
     chosen = search_choices(
-        selection, start_k, segments, bin_kg, per_bin, chosen, on_choice, oracles
+        selection, start_k, segments, bin_kg, per_bin, chosen, on_choice, oracles, pattern
     )
     edges = oracle_edges(selection, bin_kg)
     return {"chosen": chosen, **judge_choices(chosen, test, edges, oracles)}

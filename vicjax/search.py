@@ -12,6 +12,13 @@ The search: from `x0` with step `step` (per dimension), score the 2 D neighbours
 (clipped to the box); move to the best if it beats the current point, otherwise halve the
 step; stop when every step is below `min_step` or `max_evals` points were scored.
 
+`pattern=True` adds one point to every batch after the first: the last batch's pattern move,
+x plus every coordinate's better neighbour that beat x (when two or more did), which the
+plain search would reach one coordinate a batch. In 30 dimensions (a 10-segment schedule),
+where the objective is nearly a sum over the segments, that move is most of the progress; the
+stopping rule and the guarantee are the plain search's (it ends where no neighbour at the
+last step beats it, and every point it returns was scored).
+
 A search can be stopped and resumed: `on_batch(state)` receives its whole state
 (`CompassState`, plain lists: JSON as it is) after every batch, and `compass(..., resume=state)`
 goes on from it exactly as the uninterrupted search would have (a schedule search of 30
@@ -38,6 +45,8 @@ class CompassState:
     batches: int
     path: list  # [[x, value], ...]
     seen: list  # every point scored (never scored twice)
+    pattern: bool = False  # the search's kind (a resume must be of the same kind)
+    pending: list | None = None  # the pattern move the next batch scores (pattern=True)
 
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -63,9 +72,10 @@ def compass(
     max_evals: int = 10_000,
     on_batch: Callable[[CompassState], None] | None = None,
     resume: CompassState | dict | None = None,
+    pattern: bool = False,
 ) -> SearchResult:
-    """Compass search of `evaluate` over the box [lo, hi] (see the module docstring);
-    `on_batch` and `resume` make it resumable."""
+    """Compass search of `evaluate` over the box [lo, hi] (see the module docstring), with
+    the pattern move if `pattern`; `on_batch` and `resume` make it resumable."""
     x = np.asarray(x0, np.float64).copy()
     d = x.size
     step = np.broadcast_to(np.asarray(step, np.float64), (d,)).copy()
@@ -86,17 +96,22 @@ def compass(
     def state() -> CompassState:
         path_ = [[p.tolist(), v] for p, v in path]
         return CompassState(x.tolist(), value, step.tolist(), start, evals, batches, path_,
-                            [[float(c) for c in p] for p in seen])  # fmt: skip
+                            [[float(c) for c in p] for p in seen], pattern,
+                            None if pending is None else pending.tolist())  # fmt: skip
 
     if resume is None:
         value = float(score(x[None])[0])
         start, evals, batches = value, 1, 1
         path = [(x.copy(), value)]
         seen = {tuple(x)}
+        pending = None
     else:
         r = resume if isinstance(resume, CompassState) else CompassState(**resume)
         if not np.array_equal(np.asarray(r.path[0][0], np.float64), x):
             raise ValueError("compass: resume is another search's state (another x0)")
+        if bool(r.pattern) != pattern:
+            raise ValueError(f"compass: resume is a search with pattern={r.pattern}")
+        pending = None if r.pending is None else np.asarray(r.pending, np.float64)
         x, value, step = np.asarray(r.x, np.float64), float(r.value), np.asarray(r.step)
         start, evals, batches = float(r.start_value), int(r.evals), int(r.batches)
         path = [(np.asarray(p, np.float64), float(v)) for p, v in r.path]
@@ -111,6 +126,9 @@ def compass(
                 y[i] = np.clip(y[i] + s * step[i], lo[i], hi[i])
                 if tuple(y) not in seen:
                     cand.append(y)
+        polls = len(cand)
+        if pending is not None and tuple(pending) not in seen:
+            cand.append(pending)
         cand = cand[: max_evals - evals]
         if not cand:
             step = step / 2.0
@@ -119,6 +137,7 @@ def compass(
         v = score(pts)
         evals, batches = evals + len(pts), batches + 1
         seen.update(tuple(p) for p in pts)
+        pending = _pattern_move(x, value, pts[:polls], v[:polls], lo, hi) if pattern else None
         j = int(np.argmax(v))
         if v[j] > value:
             x, value = pts[j].copy(), float(v[j])
@@ -128,3 +147,18 @@ def compass(
         if on_batch is not None:
             on_batch(state())
     return SearchResult(x, value, start, evals, batches, tuple(path))
+
+
+def _pattern_move(x, value, polls, scores, lo, hi) -> np.ndarray | None:
+    """x plus, in every coordinate, the move of its better neighbour among `polls` if that
+    beat `value` (x's score): None unless two or more coordinates did (one is the plain
+    search's own move)."""
+    move = np.zeros_like(x)
+    best = np.full(x.shape, value)
+    for p, s in zip(polls, scores, strict=True):
+        (i,) = np.flatnonzero(p != x)  # a neighbour differs from x in one coordinate
+        if s > best[i]:
+            best[i], move[i] = s, p[i] - x[i]
+    if np.count_nonzero(move) < 2:
+        return None
+    return np.clip(x + move, lo, hi)

@@ -21,7 +21,11 @@ saved to OUT/search.json, and a second call goes on from it. Costs (seconds, eva
 episode rounds) are in the JSON. `--oracles` names the per-mass oracles to search and judge
 (a verdict can be judged before the costlier schedule oracle is searched: its ladder step is
 then left out); `--search-only` stops after the choices. Each compass batch of schedules
-plays its rounds in one vmapped call (`compare.Episodes.scores`)."""
+plays its rounds in one vmapped call (`compare.Episodes.scores`). `--pattern` gives the
+searches made from then on the compass's pattern move (a 10-segment schedule's 30
+dimensions); `--search-engine` makes them in another engine than the judging's (MJX on a GPU
+for a study judged in C MuJoCo: the same episodes, the search's cost a GPU's), each choice
+recording its engine."""
 
 from __future__ import annotations
 
@@ -203,7 +207,11 @@ def main(argv=None) -> int:
     ap.add_argument("--bin-kg", type=float, default=compare.ORACLE_BIN_KG)
     ap.add_argument("--engine", choices=ENGINES, default=None,
                     help="the engine to search and judge in (default: the study's)")  # fmt: skip
+    ap.add_argument("--search-engine", choices=ENGINES, default=None,
+                    help="the searches' engine (default: the judging's)")  # fmt: skip
     ap.add_argument("--search-only", action="store_true", help="stop after the choices")
+    ap.add_argument("--pattern", action="store_true",
+                    help="the compass's pattern move (many segments)")  # fmt: skip
     ap.add_argument("--oracles", nargs="*", choices=compare.ORACLES, default=list(compare.ORACLES),
                     help="the per-mass oracles to search and judge")  # fmt: skip
     args = ap.parse_args(argv)
@@ -234,17 +242,18 @@ def main(argv=None) -> int:
         else:
             print(f"  chose {done[-1]}: {len(done)} choices saved", flush=True)
 
-    sel = episodes(cfg, SELECTION_SEED, args.selection_episodes)
-    per_bin = episodes(cfg, PER_BIN_SEED, args.per_bin_episodes)
+    searched = vcfg.with_values(cfg, {"env.engine": args.search_engine or cfg.env.engine})
+    sel = episodes(searched, SELECTION_SEED, args.selection_episodes)
+    per_bin = episodes(searched, PER_BIN_SEED, args.per_bin_episodes)
     test = episodes(cfg, TEST_SEED, args.test_episodes)
     start_k = study["best_constant"]["stiffness_n_per_m"]
     t0 = time.perf_counter()
     if args.search_only:
         compare.search_choices(sel, start_k, args.segments, args.bin_kg, per_bin, chosen, save,
-                               tuple(args.oracles))  # fmt: skip
+                               tuple(args.oracles), args.pattern)  # fmt: skip
         return 0
     res = compare.searched_baselines(sel, test, start_k, args.segments, args.bin_kg, per_bin,
-                                     chosen, save, tuple(args.oracles))  # fmt: skip
+                                     chosen, save, tuple(args.oracles), args.pattern)  # fmt: skip
     mass = res["test_mass"]
     tests = dict(res["test"])
     tests["grid_constant"] = test.outcomes(start_k)
