@@ -265,6 +265,36 @@ def test_verdict_ladder_and_seed_summary_keep_their_order_and_pairing():
     assert [m["seed"] for m in s["members"]] == [0, 1, 2, 3]
 
 
+def test_verdict_peak_force_by_mass_bins_each_baseline_and_seed():
+    """The verdict's peak contact push against the mass (the place task's landing): per 1 kg
+    bin of the test episodes, each baseline's and each seed's mean and 90th percentile.
+    Catches episodes put in the neighbouring bin, a seed given a baseline's pushes, and the
+    table left out of the report where a task has contact."""
+    from vicjax import verdict
+
+    rng = np.random.default_rng(2)
+    mass = rng.uniform(1.0, 4.0, 600)
+    tests = {"constant": {"peak_force": 10.0 * mass}, "schedule": {"peak_force": 0.0 * mass}}
+    members = [{"seed": 7, "outcomes": {"peak_force": 100.0 + 0.0 * mass}}]
+    d = verdict.peak_force_by_mass(members, tests, mass)
+    assert d["mass_kg"] == [[1.0, 2.0], [2.0, 3.0], [3.0, 4.0]]
+    for b, (lo, hi) in enumerate(d["mass_kg"]):
+        sel = (mass >= lo) & (mass < hi)
+        cell = d["baselines"]["constant"][b]
+        assert cell["mean"] == pytest.approx(10.0 * mass[sel].mean())
+        assert cell["p90"] == pytest.approx(np.percentile(10.0 * mass[sel], 90))
+        assert d["seeds"]["7"][b] == {"mean": 100.0, "p90": 100.0}
+        assert d["baselines"]["schedule"][b]["p90"] == 0.0
+    res = {"test_episodes": 600, "selection_episodes": 1, "per_bin_episodes": 1, "bin_kg": 1.0,
+           "summary": {"members": [], "learned": {k: {"mean": 0.0, "ci95": [0.0, 0.0]}
+                                                  for k in ("reward", "held")}},
+           "baselines": {}, "ladder": {}, "stiffness": {}, "peak_force_by_mass": d}  # fmt: skip
+    assert "| seed 7 | 100.0 / 100.0 | 100.0 / 100.0 | 100.0 / 100.0 |" in verdict.markdown(res)
+    zero = [{"mean": 0.0, "p90": 0.0}] * 3  # a task without contact: no table
+    quiet = {**d, "baselines": {"constant": zero}, "seeds": {"7": zero}}
+    assert "Peak contact" not in verdict.markdown({**res, "peak_force_by_mass": quiet})
+
+
 def test_verdict_stiffness_by_mass_bins_each_seed_and_the_oracles(tmp_path):
     """The verdict's learned-K-against-mass table: each seed's mean K per oracle bin from its
     episodes' mean K, the constant oracle's K and the schedule oracle's mean over its segments.

@@ -46,6 +46,7 @@ from vicjax.env import ENGINES
 SELECTION_SEED = 32_001  # drawn for issue 32: the searches' episodes
 PER_BIN_SEED = 32_002  # the per-mass oracles' episodes
 TEST_SEED = 32_003  # the verdict's episodes
+OUTCOMES_SAVED = ("reward", "held", "peak_force")  # per test episode, in test_outcomes.npz
 
 
 def episodes(cfg: vcfg.Config, seed: int, n: int) -> compare.Episodes:
@@ -145,6 +146,26 @@ def stiffness_by_mass(members: list[dict], chosen: dict, mass: np.ndarray, edges
     }  # fmt: skip
 
 
+def peak_force_by_mass(members: list[dict], tests: dict, mass: np.ndarray) -> dict:
+    """The task's peak contact push per episode (N beyond the weight: the place task's landing;
+    0 for a task without contact) against the mass, per 1 kg bin of the test episodes: each
+    baseline's and each seed's mean and 90th percentile over the bin's episodes."""
+    edges = np.arange(np.floor(mass.min()), np.ceil(mass.max()) + 0.5)
+    fine = compare.bin_of(mass, edges)
+    bins = [b for b in range(len(edges) - 1) if (fine == b).any()]
+
+    def per_bin(peak):
+        peak = np.asarray(peak, np.float64)
+        return [{"mean": float(peak[fine == b].mean()),
+                 "p90": float(np.percentile(peak[fine == b], 90))} for b in bins]  # fmt: skip
+
+    return {
+        "mass_kg": [[float(edges[b]), float(edges[b + 1])] for b in bins],
+        "baselines": {k: per_bin(v["peak_force"]) for k, v in tests.items()},
+        "seeds": {str(m["seed"]): per_bin(m["outcomes"]["peak_force"]) for m in members},
+    }
+
+
 def markdown(res: dict) -> str:
     b, s = res["baselines"], res["summary"]
     lines = [
@@ -184,6 +205,16 @@ def markdown(res: dict) -> str:
             f"| {name} | {st['of']} | {r['mean']:+.1f} [{r['ci95'][0]:+.1f}, {r['ci95'][1]:+.1f}] "
             f"| {h['mean']:+.3f} [{h['ci95'][0]:+.3f}, {h['ci95'][1]:+.3f}] |"
         )
+    pf = res.get("peak_force_by_mass")
+    rows = {**pf["baselines"], **{f"seed {k}": v for k, v in pf["seeds"].items()}} if pf else {}
+    if any(c["p90"] > 0 for cells in rows.values() for c in cells):
+        spans = [f"{lo:g}-{hi:g} kg" for lo, hi in pf["mass_kg"]]
+        lines += ["", "Peak contact push beyond the weight (N; mean / 90th percentile of the "
+                  "episodes of each mass bin):", "", "| who | " + " | ".join(spans) + " |",
+                  "|---|" + "---|" * len(spans)]  # fmt: skip
+        for who, cells in rows.items():
+            lines.append(f"| {who} | " + " | ".join(f"{c['mean']:.1f} / {c['p90']:.1f}"
+                                                     for c in cells) + " |")  # fmt: skip
     return "\n".join(lines)
 
 
@@ -283,12 +314,13 @@ def main(argv=None) -> int:
         "ladder": ladder(tests),
         "summary": summary(members, baselines, mass),
         "stiffness_by_mass": stiffness_by_mass(members, c, mass, res["mass_edges"]),
+        "peak_force_by_mass": peak_force_by_mass(members, tests, mass),
         "judge_s": time.perf_counter() - t0,
     }
     np.savez(args.out / "test_outcomes.npz", mass=mass,
-             **{f"{k}.{m}": v[m] for k, v in tests.items() for m in ("reward", "held")},
+             **{f"{k}.{m}": v[m] for k, v in tests.items() for m in OUTCOMES_SAVED},
              **{f"seed{x['seed']}.{m}": x["outcomes"][m] for x in members
-                for m in ("reward", "held")})  # fmt: skip
+                for m in OUTCOMES_SAVED})  # fmt: skip
     (args.out / "verdict.json").write_text(json.dumps(out, indent=1) + "\n")
     plots.verdict_stiffness(out["stiffness_by_mass"], args.out / "stiffness_by_mass.png")
     md = markdown(out)
