@@ -411,8 +411,10 @@ def search_schedule(
     lo, hi = episodes.k_box()
     x0 = np.broadcast_to(np.asarray(start_k, np.float64), (segments, 3)).reshape(-1)
 
-    def evaluate(points):  # a compass batch is at most 2 x D points (and the pattern move)
-        width = 2 * x0.size + int(pattern)
+    def evaluate(points):
+        # a compass batch is at most 2 x D points (and the pattern move), padded to one program;
+        # the start alone gets a program of its own (one compile, not 2 D rounds of physics)
+        width = 1 if len(points) == 1 else 2 * x0.size + int(pattern)
         return episodes.scores(points.reshape(len(points), segments, 3), width=width)
 
     t0 = time.perf_counter()
