@@ -115,17 +115,26 @@ def test_sweep_of_the_precision_lift_writes_the_comparison(tmp_path):
 
 def test_a_schedule_reads_the_time_alone():
     """compare.schedule_act: the action is the row of the episode's segment, whatever else
-    the observation holds. Catches a schedule that reads the state (the open-loop baseline
-    would then be a feedback policy) and segments counted off by one."""
-    act = compare.schedule_act("rich_error")
-    assert compare.schedule_act("rich_error") is act  # one program for every schedule
+    the observation holds, and step t of T is in segment t S // T for every step as the env
+    writes its fraction (float32 t / T). Catches a schedule that reads the state (the open-loop
+    baseline would then be a feedback policy) and segments counted off by one (floor(t / T S)
+    in float32 puts 6 of the 50 steps of a 10-segment schedule in the segment before theirs)."""
+    act = compare.schedule_act("rich_error", 50)
+    assert compare.schedule_act("rich_error", 50) is act  # one program for every schedule
     params = jax.numpy.asarray([[-1.0, -1.0, -1.0], [0.0, 0.5, 1.0], [1.0, 1.0, 1.0]])
     rng = np.random.default_rng(0)
-    for frac, row in ((0.0, 0), (0.32, 0), (0.34, 1), (0.66, 1), (0.67, 2), (0.98, 2)):
+    for frac, row in ((0.0, 0), (0.32, 0), (0.34, 1), (0.66, 1), (0.68, 2), (0.98, 2)):
         for _ in range(3):
             obs = rng.normal(size=16).astype(np.float32) * 5
             obs[12] = frac
             np.testing.assert_array_equal(act(params, obs), params[row])
+    steps = 50
+    for segments in (3, 10, 50):
+        rows = jax.numpy.arange(segments, dtype=jax.numpy.float32)[:, None] * np.ones(3)
+        for t in range(steps):
+            obs = np.zeros(16, np.float32)
+            obs[12] = jax.numpy.float32(t) / steps  # as UR5Env.observe writes it
+            assert int(act(rows, obs)[0]) == t * segments // steps, (segments, t)
 
 
 def test_searched_baselines_choose_on_selection_and_judge_on_test_episodes():

@@ -201,18 +201,22 @@ def compare(progs: Programs, actor, hyper: Hyper, key, n: int, levels: int) -> d
 
 
 @functools.cache
-def schedule_act(obs_mode: str):
+def schedule_act(obs_mode: str, episode_steps: int):
     """An open-loop stiffness schedule as a policy `act(params, obs)` for `rollouts.policy_rounds`:
-    params is (S, act_dim), one constant action per segment of S equal segments of the episode,
-    chosen by the elapsed fraction alone (`UR5Env.obs_fraction`): it never reads the state. One
-    function per observation mode, so every schedule of a search shares one program. params
-    of shape (B, S, act_dim) give each of a round's B episodes its own schedule (a per-mass
-    oracle judged in one pass: each episode takes its mass bin's choice)."""
+    params is (S, act_dim), one constant action per segment of S equal segments of the episode
+    (step t of T = episode_steps in segment t S // T), chosen by the elapsed fraction alone
+    (`UR5Env.obs_fraction`): it never reads the state. One function per observation mode and
+    length, so every schedule of a search shares one program. params of shape (B, S, act_dim)
+    give each of a round's B episodes its own schedule (a per-mass oracle judged in one pass:
+    each episode takes its mass bin's choice)."""
 
     def act(params, obs):
         frac = UR5Env.obs_fraction(obs, obs_mode)
         segments = params.shape[-2]
-        seg = jnp.clip(jnp.floor(frac * segments).astype(jnp.int32), 0, segments - 1)
+        # the step itself, rounded back from t / T: float32's floor(t / T * S) puts steps 5,
+        # 10, 15, 20, 30 and 40 of 50 in the segment before theirs when S = 10
+        step = jnp.round(frac * episode_steps).astype(jnp.int32)
+        seg = jnp.clip(step * segments // episode_steps, 0, segments - 1)
         if params.ndim == 3:  # one schedule per episode of the round
             return jnp.take_along_axis(params, seg[:, None, None], axis=1)[:, 0]
         return params[seg]
@@ -349,7 +353,7 @@ class Episodes:
         """Per-episode outcomes of the (S, 3) stiffness schedule (N/m) under the `vic` law."""
         k = np.asarray(schedule_k, np.float64).reshape(-1, 3)
         params = jnp.asarray(self._actions(k), jnp.float32)
-        act = schedule_act(self.progs.spec.env.obs)
+        act = schedule_act(self.progs.spec.env.obs, self.progs.spec.env.episode_steps)
         rounds = rollouts.policy_rounds(self.progs, act, params, self._vic(), self.key, self.n)
         return outcomes(rounds, self.n)
 
@@ -364,7 +368,7 @@ class Episodes:
         p = len(k)
         k = np.concatenate([k, np.repeat(k[-1:], max(width or p, p) - p, 0)])
         params = jnp.asarray(self._actions(k), jnp.float32)
-        act = schedule_act(self.progs.spec.env.obs)
+        act = schedule_act(self.progs.spec.env.obs, self.progs.spec.env.episode_steps)
         evs = rollouts.policy_rounds(
             self.progs, act, params, self._vic(), self.key, self.n, batched=True
         )
@@ -384,7 +388,7 @@ class Episodes:
         a = np.concatenate([k, np.repeat(k[-1:], count * b - self.n, 0)])  # pad the last round
         params = [jnp.asarray(self._actions(a[r * b : (r + 1) * b]), jnp.float32)
                   for r in range(count)]  # fmt: skip
-        act = schedule_act(self.progs.spec.env.obs)
+        act = schedule_act(self.progs.spec.env.obs, self.progs.spec.env.episode_steps)
         rounds = rollouts.policy_rounds(
             self.progs, act, params, self._vic(), self.key, self.n, per_round=True
         )
