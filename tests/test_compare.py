@@ -274,6 +274,62 @@ def test_verdict_ladder_and_seed_summary_keep_their_order_and_pairing():
     assert [m["seed"] for m in s["members"]] == [0, 1, 2, 3]
 
 
+def test_verdict_twins_replay_each_seeds_own_profile_open_loop():
+    """vicjax.verdict.twins on the fake env whose best z follows the mass and the time: a
+    member's K per step on the selection episodes (steps after its episode ended hold
+    garbage) becomes its twin (the mean K at each step over the live episodes) and its mass
+    twin (that mean per 1 kg bin), each judged open loop on the test episodes; the member here
+    plays exactly its mass twin, so its gain over it is 0 and over the twin the paired mean of
+    the two. Catches a profile taken over dead steps, episodes given another bin's profile,
+    a gain taken the wrong way round, and the seeds of the two judgings mixed up."""
+    from fakes import TimedMassFakeEnv
+
+    from vicjax import programs, verdict
+    from vicjax.trainer import make_trainer
+
+    cfg = vcfg.with_values(vcfg.load(SMOKE), {"env.num_envs": 256})
+    spec = cfg.spec()
+    progs = programs.Programs(make_trainer(spec, env=TimedMassFakeEnv(spec.env)))
+    sel = compare.Episodes(progs, cfg.hyper(), jax.random.PRNGKey(1), 256)
+    test = compare.Episodes(progs, cfg.hyper(), jax.random.PRNGKey(2), 256)
+    sel_mass = sel.outcomes([[600.0] * 3])["mass"]
+    steps = spec.env.episode_steps
+    t = np.arange(steps)
+    k = np.full((256, steps, 3), 600.0)
+    k[..., 2] = 600.0 + 300.0 * (
+        (sel_mass[:, None] - 2.5) / 1.5 + np.where(t < steps // 2, 0.5, -0.5)
+    )
+    live = np.ones((256, steps), bool)
+    live[::2, steps - 3 :] = False  # half the episodes end early: what follows is not theirs
+    k[::2, steps - 3 :] = 1e4
+    edges = compare.oracle_edges(test, verdict.TWIN_BIN_KG)
+    fine_sel = compare.bin_of(sel_mass, edges)
+
+    def mean_live(mask):
+        w = live[mask][..., None]
+        return (k[mask] * w).sum(0) / w.sum(0)
+
+    prof = mean_live(np.ones(256, bool))
+    by_bin = np.stack([mean_live(fine_sel == b) for b in range(len(edges) - 1)])
+    assert prof.max() < 1200.0  # the dead steps' 1e4 left out
+    mass = test.outcomes([[600.0] * 3])["mass"]
+    twin_ref = test.outcomes(prof)
+    mass_ref = test.outcomes_each(by_bin[compare.bin_of(mass, edges)])
+    on_sel = [{"seed": 3, "outcomes": {"k_step": k, "live": live, "mass": sel_mass}}]
+    members = [{"seed": 3, "outcomes": {x: mass_ref[x] for x in ("reward", "held", "mass")}}]
+    table, outs = verdict.twins(on_sel, members, test, mass)
+    np.testing.assert_allclose(outs["seed3.twin"]["reward"], twin_ref["reward"], rtol=1e-6)
+    np.testing.assert_allclose(outs["seed3.mass_twin"]["reward"], mass_ref["reward"], rtol=1e-6)
+    g = table["members"][0]["gain"]
+    assert g["mass_twin"]["reward"]["mean"] == pytest.approx(0.0, abs=1e-4)
+    want = float(np.mean(mass_ref["reward"] - twin_ref["reward"]))
+    assert want > 0.1 and g["twin"]["reward"]["mean"] == pytest.approx(want, rel=1e-4)
+    np.testing.assert_allclose(table["members"][0]["profile_n_per_m"], prof)
+    assert "| 3 |" in verdict.twins_markdown(table)
+    with pytest.raises(ValueError, match="differ"):
+        verdict.twins(on_sel, [{**members[0], "seed": 4}], test, mass)
+
+
 def test_verdict_peak_force_by_mass_bins_each_baseline_and_seed():
     """The verdict's peak contact push against the mass (the place task's landing): per 1 kg
     bin of the test episodes, each baseline's and each seed's mean and 90th percentile.

@@ -312,6 +312,26 @@ def mean_stiffness(evs, n: int | None = None) -> np.ndarray:
     return np.concatenate(ks)[:n]
 
 
+def step_stiffness(evs, n: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """((n, T, 3) each episode's stiffness per step, N/m; (n, T) whether its first episode was
+    still live then), from evaluation rounds, concatenated, the first `n` kept."""
+    k = np.concatenate([np.asarray(ev.frames.stiffness, np.float64).swapaxes(0, 1) for ev in evs])
+    live = np.concatenate([np.asarray(ev.live, bool).T for ev in evs])
+    return k[:n], live[:n]
+
+
+def stiffness_profile(k: np.ndarray, live: np.ndarray) -> np.ndarray:
+    """(T, 3) the mean stiffness at each step over the episodes live then (`step_stiffness`);
+    a step no episode reached keeps the last step's."""
+    w = live.astype(np.float64)[..., None]
+    count = w.sum(0)
+    prof = (k * w).sum(0) / np.maximum(count, 1.0)
+    for t in range(1, len(prof)):
+        if count[t, 0] == 0:
+            prof[t] = prof[t - 1]
+    return prof
+
+
 @dataclasses.dataclass(frozen=True)
 class Episodes:
     """A set of episodes a schedule is scored on: one run's programs, their Hyper (the mass

@@ -25,7 +25,9 @@ plays its rounds in one vmapped call (`compare.Episodes.scores`). `--pattern` gi
 searches made from then on the compass's pattern move (a 10-segment schedule's 30
 dimensions); `--search-engine` makes them in another engine than the judging's (MJX on a GPU
 for a study judged in C MuJoCo: the same episodes, the search's cost a GPU's), each choice
-recording its engine."""
+recording its engine. Each member is also judged against its open-loop twins (`twins`: its
+own mean K per step played without feedback, overall and per mass bin), which need no search:
+`--twins-only` judges them alone (twins.json, twin_outcomes.npz)."""
 
 from __future__ import annotations
 
@@ -47,6 +49,7 @@ SELECTION_SEED = 32_001  # drawn for issue 32: the searches' episodes
 PER_BIN_SEED = 32_002  # the per-mass oracles' episodes
 TEST_SEED = 32_003  # the verdict's episodes
 OUTCOMES_SAVED = ("reward", "held", "peak_force")  # per test episode, in test_outcomes.npz
+TWIN_BIN_KG = 1.0  # the mass twins' bins (the selection's 256 episodes: about 85 a bin)
 
 
 def episodes(cfg: vcfg.Config, seed: int, n: int) -> compare.Episodes:
@@ -68,9 +71,10 @@ def member_dirs(study: Path, extra: list[Path]) -> list[Path]:
 
 
 def judge_members(
-    dirs: list[Path], test: compare.Episodes, mass: np.ndarray, overrides: dict | None = None
+    dirs: list[Path], test: compare.Episodes, mass: np.ndarray | None, overrides: dict | None = None
 ) -> list[dict]:
-    """Each member's greedy policy on the test episodes: its per-episode outcomes and seed.
+    """Each member's greedy policy on the test episodes: its per-episode outcomes (and K per
+    step) and seed; `mass` (unless None) checks the episodes are the baselines'.
     `overrides` ({"env.key": value}) are the test's own settings of the episodes (other
     masses, another goal), applied to each member's config as to the test's."""
     out = []
@@ -85,7 +89,8 @@ def judge_members(
         hyper = cfg.hyper()
         evs = rollouts.rounds(test.progs, r.actor, hyper, test.key, test.n)
         own = compare.outcomes(evs, test.n) | {"k_mean": compare.mean_stiffness(evs, test.n)}
-        if not np.array_equal(own["mass"], mass):
+        own["k_step"], own["live"] = compare.step_stiffness(evs, test.n)
+        if mass is not None and not np.array_equal(own["mass"], mass):
             raise RuntimeError(f"{d} was judged on other episodes than the baselines")
         out.append({"dir": d, "seed": r.config.train.seed, "outcomes": own})
     return out
@@ -166,6 +171,82 @@ def peak_force_by_mass(members: list[dict], tests: dict, mass: np.ndarray) -> di
     }
 
 
+def twins(
+    on_selection: list[dict],
+    members: list[dict],
+    test: compare.Episodes,
+    mass: np.ndarray,
+    bin_kg: float = TWIN_BIN_KG,
+) -> tuple[dict, dict]:
+    """Each member against its open-loop twins on the test episodes: "twin" plays, open loop,
+    the member's own mean K at each step over its selection episodes (`on_selection`, the
+    same members judged there), "mass_twin" gives each test episode that profile of its
+    mass's `bin_kg` bin. learned - twin is what the member's feedback adds beyond its own
+    timing; learned - mass_twin, beyond its timing and the cube's mass. Returns (the table:
+    per seed and over seeds, with each twin's profile; the per-episode outcomes)."""
+    edges = compare.oracle_edges(test, bin_kg)
+    fine = compare.bin_of(mass, edges)
+    per, outs = [], {}
+    for s, m in zip(on_selection, members, strict=True):
+        if s["seed"] != m["seed"]:
+            raise ValueError("twins: the members on the selection and test episodes differ")
+        k, live = s["outcomes"]["k_step"], s["outcomes"]["live"]
+        prof = compare.stiffness_profile(k, live)
+        sel_bin = compare.bin_of(s["outcomes"]["mass"], edges)
+        by_bin = np.stack([compare.stiffness_profile(k[sel_bin == b], live[sel_bin == b])
+                           if (sel_bin == b).any() else prof
+                           for b in range(len(edges) - 1)])  # fmt: skip
+        tw = {"twin": test.outcomes(prof), "mass_twin": test.outcomes_each(by_bin[fine])}
+        for name, o in tw.items():
+            if not np.array_equal(o["mass"], mass):
+                raise RuntimeError(f"the {name} was judged on other episodes than the member")
+            outs[f"seed{m['seed']}.{name}"] = o
+        own = m["outcomes"]
+        per.append({
+            "seed": m["seed"],
+            "learned": {x: float(np.mean(own[x])) for x in ("reward", "held")},
+            **{name: {x: float(np.mean(o[x])) for x in ("reward", "held")}
+               for name, o in tw.items()},
+            "gain": {name: {x: compare.paired_gain(own[x], o[x]) for x in ("reward", "held")}
+                     for name, o in tw.items()},
+            "profile_n_per_m": prof.tolist(),
+            "profile_by_mass_n_per_m": by_bin.tolist(),
+        })  # fmt: skip
+    over = {name: {x: compare.over_seeds([p["gain"][name][x]["mean"] for p in per])
+                   for x in ("reward", "held")}
+            for name in ("twin", "mass_twin")}  # fmt: skip
+    for name in over:
+        over[name]["seeds_above"] = sum(p["gain"][name]["reward"]["ci95"][0] > 0 for p in per)
+        over[name]["seeds_below"] = sum(p["gain"][name]["reward"]["ci95"][1] < 0 for p in per)
+    table = {"mass_kg": [[float(edges[b]), float(edges[b + 1])] for b in range(len(edges) - 1)],
+             "members": per, "over_seeds": over}  # fmt: skip
+    return table, outs
+
+
+def twins_markdown(t: dict) -> str:
+    lines = ["Each seed against its open-loop twins (its own mean K per step, and per "
+             f"{t['mass_kg'][0][1] - t['mass_kg'][0][0]:g} kg mass bin, played without "
+             "feedback; paired over the test episodes, 95% CI):", "",
+             "| seed | learned | twin | learned - twin | mass twin | learned - mass twin | "
+             "held: learned / twin / mass twin |", "|---|---|---|---|---|---|---|"]  # fmt: skip
+    for p in t["members"]:
+        g, h = p["gain"]["twin"]["reward"], p["gain"]["mass_twin"]["reward"]
+        lines.append(
+            f"| {p['seed']} | {p['learned']['reward']:.1f} | {p['twin']['reward']:.1f} | "
+            f"{g['mean']:+.1f} [{g['ci95'][0]:+.1f}, {g['ci95'][1]:+.1f}] | "
+            f"{p['mass_twin']['reward']:.1f} | "
+            f"{h['mean']:+.1f} [{h['ci95'][0]:+.1f}, {h['ci95'][1]:+.1f}] | "
+            f"{p['learned']['held']:.3f} / {p['twin']['held']:.3f} / "
+            f"{p['mass_twin']['held']:.3f} |"
+        )
+    for name, o in t["over_seeds"].items():
+        r = o["reward"]
+        lines.append(f"| over seeds: learned - {name.replace('_', ' ')} | | | "
+                     f"{r['mean']:+.1f} [{r['ci95'][0]:+.1f}, {r['ci95'][1]:+.1f}] "
+                     f"({o['seeds_above']} above, {o['seeds_below']} below) | | | |")  # fmt: skip
+    return "\n".join(lines)
+
+
 def markdown(res: dict) -> str:
     b, s = res["baselines"], res["summary"]
     lines = [
@@ -241,6 +322,8 @@ def main(argv=None) -> int:
     ap.add_argument("--search-engine", choices=ENGINES, default=None,
                     help="the searches' engine (default: the judging's)")  # fmt: skip
     ap.add_argument("--search-only", action="store_true", help="stop after the choices")
+    ap.add_argument("--twins-only", action="store_true",
+                    help="the members against their open-loop twins alone")  # fmt: skip
     ap.add_argument("--pattern", action="store_true",
                     help="the compass's pattern move (many segments)")  # fmt: skip
     ap.add_argument("--oracles", nargs="*", choices=compare.ORACLES, default=list(compare.ORACLES),
@@ -279,6 +362,28 @@ def main(argv=None) -> int:
     test = episodes(cfg, TEST_SEED, args.test_episodes)
     start_k = study["best_constant"]["stiffness_n_per_m"]
     t0 = time.perf_counter()
+    command = "python -m vicjax.verdict " + " ".join(argv if argv is not None else sys.argv[1:])
+    # the twins' profiles come from the judging's engine, on the selection episodes
+    sel_judged = sel if searched.env.engine == cfg.env.engine else episodes(
+        cfg, SELECTION_SEED, args.selection_episodes)  # fmt: skip
+
+    def judge_twins(members, mass):
+        table, outs = twins(judge_members(dirs, sel_judged, None), members, test, mass)
+        table = {"command": command, "date": date.today().isoformat(),
+                 "engine": cfg.env.engine, **table}  # fmt: skip
+        (args.out / "twins.json").write_text(json.dumps(table, indent=1) + "\n")
+        np.savez(args.out / "twin_outcomes.npz", mass=mass,
+                 **{f"{k}.{m}": v[m] for k, v in outs.items() for m in OUTCOMES_SAVED})  # fmt: skip
+        return table
+
+    if args.twins_only:
+        members = judge_members(dirs, test, None)
+        mass = members[0]["outcomes"]["mass"]
+        if any(not np.array_equal(m["outcomes"]["mass"], mass) for m in members):
+            raise RuntimeError("the members were judged on different test episodes")
+        md = twins_markdown(judge_twins(members, mass))
+        print(md)
+        return 0
     if args.search_only:
         compare.search_choices(sel, start_k, args.segments, args.bin_kg, per_bin, chosen, save,
                                tuple(args.oracles), args.pattern)  # fmt: skip
@@ -295,8 +400,7 @@ def main(argv=None) -> int:
                  "schedule": _k(c["schedule"]["stiffness_n_per_m"]),
                  "grid_constant": _k(start_k)}  # fmt: skip
     out = {
-        "command": "python -m vicjax.verdict "
-        + " ".join(argv if argv is not None else sys.argv[1:]),
+        "command": command,
         "date": date.today().isoformat(),
         "engine": cfg.env.engine,
         "test_episodes": args.test_episodes,
@@ -315,6 +419,7 @@ def main(argv=None) -> int:
         "summary": summary(members, baselines, mass),
         "stiffness_by_mass": stiffness_by_mass(members, c, mass, res["mass_edges"]),
         "peak_force_by_mass": peak_force_by_mass(members, tests, mass),
+        "twins": judge_twins(members, mass),
         "judge_s": time.perf_counter() - t0,
     }
     np.savez(args.out / "test_outcomes.npz", mass=mass,
@@ -323,7 +428,7 @@ def main(argv=None) -> int:
                 for m in OUTCOMES_SAVED})  # fmt: skip
     (args.out / "verdict.json").write_text(json.dumps(out, indent=1) + "\n")
     plots.verdict_stiffness(out["stiffness_by_mass"], args.out / "stiffness_by_mass.png")
-    md = markdown(out)
+    md = markdown(out) + "\n\n" + twins_markdown(out["twins"])
     (args.out / "verdict.md").write_text(md + "\n")
     print(md)
     return 0
