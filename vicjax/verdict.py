@@ -372,6 +372,7 @@ def main(argv=None) -> int:
         table = {"command": command, "date": date.today().isoformat(),
                  "engine": cfg.env.engine, **table}  # fmt: skip
         (args.out / "twins.json").write_text(json.dumps(table, indent=1) + "\n")
+        outs |= {f"seed{x['seed']}.learned": x["outcomes"] for x in members}  # to pair them
         np.savez(args.out / "twin_outcomes.npz", mass=mass,
                  **{f"{k}.{m}": v[m] for k, v in outs.items() for m in OUTCOMES_SAVED})  # fmt: skip
         return table
