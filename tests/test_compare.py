@@ -129,12 +129,18 @@ def test_a_schedule_reads_the_time_alone():
             obs[12] = frac
             np.testing.assert_array_equal(act(params, obs), params[row])
     steps = 50
+    jnp = jax.numpy
+
+    @jax.jit
+    def segment_of_each_step(rows):
+        frac = jnp.arange(steps).astype(jnp.float32) / steps  # as UR5Env.observe, under jit
+        obs = jnp.zeros((steps, 16), jnp.float32).at[:, 12].set(frac)
+        return jax.vmap(lambda o: act(rows, o))(obs)[:, 0]
+
     for segments in (3, 10, 50):
-        rows = jax.numpy.arange(segments, dtype=jax.numpy.float32)[:, None] * np.ones(3)
-        for t in range(steps):
-            obs = np.zeros(16, np.float32)
-            obs[12] = jax.numpy.float32(t) / steps  # as UR5Env.observe writes it
-            assert int(act(rows, obs)[0]) == t * segments // steps, (segments, t)
+        rows = jnp.arange(segments, dtype=jnp.float32)[:, None] * jnp.ones(3)
+        got = np.asarray(segment_of_each_step(rows)).astype(int)
+        np.testing.assert_array_equal(got, np.arange(steps) * segments // steps, str(segments))
 
 
 def test_searched_baselines_choose_on_selection_and_judge_on_test_episodes():
