@@ -116,3 +116,33 @@ def test_no_module_tests_a_task_or_an_engine_by_its_name():
             if named and literal:
                 found.append(f"{path.relative_to(PKG)}:{node.lineno}")
     assert not found, found
+
+
+def test_a_task_in_a_room_of_its_own_is_named_only_by_its_registry_line():
+    """A task kept in a module of its own (`vicjax/env/place.py`) is added by that module and
+    one line of `env/tasks.py`'s registry: no other module of the package names its module or
+    class (the config's doc of env.task comes from the task's `summary`). Catches the package
+    importing the task eagerly again (`env/__init__` once did) or a module's text naming it,
+    each an edit a newcomer's next task would have to copy."""
+    tree = ast.parse((PKG / "env" / "tasks.py").read_text())
+    (registry,) = [
+        n.value for n in tree.body
+        if isinstance(n, ast.Assign) and getattr(n.targets[0], "id", "") == "_REGISTRY"
+    ]  # fmt: skip
+    entries = [v.value for v in registry.values if isinstance(v, ast.Constant)]
+    assert entries, "no task in a module of its own"
+    for entry in entries:
+        module, _, cls = entry.partition(":")
+        own = PKG.parent / (module.replace(".", "/") + ".py")
+        assert own.exists(), entry
+        names = (
+            module,
+            cls,
+            f"from {module.rpartition('.')[0]} import {module.rpartition('.')[2]}",
+        )
+        found = [
+            f"{p.relative_to(PKG)}: {n}"
+            for p in sorted(PKG.rglob("*.py")) if p not in (own, PKG / "env" / "tasks.py")
+            for n in names if n in p.read_text()
+        ]  # fmt: skip
+        assert not found, found

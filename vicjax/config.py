@@ -146,9 +146,7 @@ class EnvSection:
     )
     task: str = _f(
         _ENV.task, "static", choices=vic_env.TASKS,
-        doc="thesis: the thesis's reward and success; precision: the precision lift (held "
-        "within success_dist to the end, a bonus per step held, a cost per kN/m of stiffness); "
-        "place: carry, set down gently on a target, release (vicjax.env.place)",
+        doc=vic_env.task_summary(),
     )  # fmt: skip
     hold_bonus: float = _f(
         _PAR.hold_bonus, "traced", 0.0, 1e6, doc="precision: reward per step held"

@@ -26,7 +26,6 @@ from vicjax.env.interfaces import (
     TorqueInterface,
     make_interface,
 )
-from vicjax.env.place import PlaceTask
 from vicjax.env.tasks import (
     CUBE_SPAWN_HIGH,
     CUBE_SPAWN_LOW,
@@ -43,6 +42,7 @@ from vicjax.env.tasks import (
     precision_reward,
     task_class,
     task_classes,
+    task_summary,
     thesis_reward,
 )
 from vicjax.env.types import (
@@ -94,7 +94,6 @@ __all__ = [
     "Frame",
     "LiftTask",
     "Physics",
-    "PlaceTask",
     "PrecisionLiftTask",
     "Start",
     "StepMetrics",
@@ -110,6 +109,7 @@ __all__ = [
     "make_task",
     "task_class",
     "task_classes",
+    "task_summary",
     "precision_reward",
     "thesis_reward",
 ]

@@ -29,7 +29,8 @@ therefore: put down gently, in place, let go, and left there for the last hold_s
 The target is drawn in the cube's spawn box every episode (env.goal is not read).
 
 This file is also the pattern for a new task: a class (here on `LiftTask`) that declares its
-`name`, `phase`, `judged_by`, `runs_to_time_limit` and `comparison`; its scene `additions`; its
+`name`, `summary` (what env.task = name means, in a line), `phase`, `judged_by`,
+`runs_to_time_limit` and `comparison`; its scene `additions`; its
 own traced `settings` (`SETTINGS`: default, range, meaning; the config's [task] section, read
 by the step from `EnvParams.task`); and the hooks it changes (`start`, `setpoint`, `fingers`,
 `dropped`, `contact`, `within`, `reward`). Then one line in `vicjax.env.tasks._REGISTRY`, a
@@ -95,6 +96,7 @@ class PlaceTask(LiftTask):
 
     steps: int = 50  # env.episode_steps: the stages' boundaries are fractions of it
     name: ClassVar[str] = "place"
+    summary: ClassVar[str] = "carry, set down gently on a target, release (vicjax.env.place)"
     judged_by: ClassVar[tuple[str, ...]] = ("reward",)
     runs_to_time_limit: ClassVar[bool] = True
     comparison: ClassVar[str] = "return"

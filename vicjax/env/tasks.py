@@ -121,6 +121,8 @@ class LiftTask(TaskHooks):
     goal_mode: str
     name: ClassVar[str] = "thesis"  # env.task
     phase: ClassVar[str] = "lift"  # env.phase
+    # what env.task = name means, in a line (the config's doc of env.task joins them)
+    summary: ClassVar[str] = "the thesis's reward and success"
     # a baseline's score, in order: the thesis's success, then held, then return
     judged_by: ClassVar[tuple[str, ...]] = ("success", "held", "reward")
     # the episode must run to its time limit (env.end_on_success = false)
@@ -164,6 +166,10 @@ class PrecisionLiftTask(LiftTask):
     on the stiffness used. Its success is the "held" one (StepMetrics.held)."""
 
     name: ClassVar[str] = "precision"
+    summary: ClassVar[str] = (
+        "the precision lift (held within success_dist to the end, a bonus per step held, a "
+        "cost per kN/m of stiffness)"
+    )
     judged_by: ClassVar[tuple[str, ...]] = ("reward",)  # its return pays for holding and for K
     runs_to_time_limit: ClassVar[bool] = True
     comparison: ClassVar[str] = "return"
@@ -179,6 +185,7 @@ class ApproachTask(TaskHooks):
 
     name: ClassVar[str] = "thesis"
     phase: ClassVar[str] = "approach"
+    summary: ClassVar[str] = LiftTask.summary
     judged_by: ClassVar[tuple[str, ...]] = ("success", "held", "reward")
     runs_to_time_limit: ClassVar[bool] = False
     comparison: ClassVar[str] = "thesis"
@@ -255,6 +262,14 @@ def _resolve(entry):
         module, _, name = entry.partition(":")
         return getattr(importlib.import_module(module), name)
     return entry
+
+
+def task_summary() -> str:
+    """Every env.task's meaning, from its classes' `summary` (the config's doc of env.task)."""
+    said = {}
+    for cls in task_classes():
+        said.setdefault(cls.name, cls.summary)
+    return "; ".join(f"{name}: {line}" for name, line in said.items())
 
 
 def task_classes() -> tuple:
