@@ -17,6 +17,9 @@
 #                                                # a verdict's searches (C engine) on the host's
 #                                                # threads, resumable batch by batch; its
 #                                                # search.json comes back in $OUT
+#   bash benchmarks/gpu_session.sh verdict LIMIT STUDY VERDICT_DIR [verdict args]
+#                                                # the whole verdict there (searches left, then
+#                                                # the judging); its folder comes back in $OUT
 #   bash benchmarks/gpu_session.sh verdict-search-mjx LIMIT STUDY VERDICT_DIR [verdict args]
 #                                                # the same searches in MJX on the GPU (each
 #                                                # choice records its engine)
@@ -118,6 +121,15 @@ verdict-search)
     JAX_PLATFORMS=cpu timeout "$limit" python3 -m vicjax.verdict "$study" --out "$dir" \
         --search-only "$@" 2>&1 | quiet | tee -a "$out/verdict_search.log" | tail -40
     cp "$dir/search.json" "$out/search.json"
+    ;;
+verdict)
+    # a whole verdict (the searches left, then the judging) on the host's threads; every file
+    # of its folder comes back in $OUT
+    limit=$2 study=$3 dir=$4
+    shift 4
+    JAX_PLATFORMS=cpu timeout "$limit" python3 -m vicjax.verdict "$study" --out "$dir" "$@" \
+        2>&1 | quiet | tee -a "$out/verdict.log" | tail -60
+    cp "$dir"/* "$out/"
     ;;
 verdict-search-mjx)
     limit=$2 study=$3 dir=$4
