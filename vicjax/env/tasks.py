@@ -268,6 +268,8 @@ def task_summary() -> str:
     """Every env.task's meaning, from its classes' `summary` (the config's doc of env.task)."""
     said = {}
     for cls in task_classes():
+        if not getattr(cls, "summary", ""):
+            raise TypeError(f"task {cls.__name__} ({cls.phase}, {cls.name}) declares no summary")
         said.setdefault(cls.name, cls.summary)
     return "; ".join(f"{name}: {line}" for name, line in said.items())
 
