@@ -16,7 +16,7 @@
 #   bash benchmarks/gpu_session.sh verdict-search LIMIT STUDY VERDICT_DIR [verdict args]
 #                                                # a verdict's searches (C engine) on the host's
 #                                                # threads, resumable batch by batch; its
-#                                                # search.json comes back in $OUT
+#                                                # folder (search.json) comes back in $OUT
 #   bash benchmarks/gpu_session.sh verdict LIMIT STUDY VERDICT_DIR [verdict args]
 #                                                # the whole verdict there (searches left, then
 #                                                # the judging); its folder comes back in $OUT
@@ -37,6 +37,13 @@ export PYTHONUNBUFFERED=1
 nvidia-smi --query-gpu=name,memory.total --format=csv | tee -a "$out/gpu.txt"
 date -u | tee -a "$out/gpu.txt"
 quiet() { grep -v -i warp; }
+verdict_run() {  # LIMIT STUDY DIR [verdict args]: a verdict, then its folder back in $OUT
+    local limit=$1 study=$2 dir=$3
+    shift 3
+    timeout "$limit" python3 -m vicjax.verdict "$study" --out "$dir" "$@" 2>&1 | quiet \
+        | tee -a "$out/verdict.log" | tail -60
+    cp "$dir"/* "$out/"
+}
 case "${1:-bench-train}" in
 lift-video)
     # the README's GIF and curves: a trained lift, rendered with the GPU's EGL
@@ -116,27 +123,17 @@ precision-seeds)
     tar -czf "$out/seeds59.tar.gz" --exclude=partial -C /tmp pls
     ;;
 verdict-search)
-    limit=$2 study=$3 dir=$4
-    shift 4
-    JAX_PLATFORMS=cpu timeout "$limit" python3 -m vicjax.verdict "$study" --out "$dir" \
-        --search-only "$@" 2>&1 | quiet | tee -a "$out/verdict_search.log" | tail -40
-    cp "$dir/search.json" "$out/search.json"
+    shift
+    JAX_PLATFORMS=cpu verdict_run "$@" --search-only
     ;;
 verdict)
-    # a whole verdict (the searches left, then the judging) on the host's threads; every file
-    # of its folder comes back in $OUT
-    limit=$2 study=$3 dir=$4
-    shift 4
-    JAX_PLATFORMS=cpu timeout "$limit" python3 -m vicjax.verdict "$study" --out "$dir" "$@" \
-        2>&1 | quiet | tee -a "$out/verdict.log" | tail -60
-    cp "$dir"/* "$out/"
+    # a whole verdict (the searches left, then the judging) on the host's threads
+    shift
+    JAX_PLATFORMS=cpu verdict_run "$@"
     ;;
 verdict-search-mjx)
-    limit=$2 study=$3 dir=$4
-    shift 4
-    timeout "$limit" python3 -m vicjax.verdict "$study" --out "$dir" --search-only \
-        --search-engine mjx "$@" 2>&1 | quiet | tee -a "$out/verdict_search.log" | tail -40
-    cp "$dir/search.json" "$out/search.json"
+    shift
+    verdict_run "$@" --search-only --search-engine mjx
     ;;
 place-study)
     # the place study as its config runs it (C engine, CPU JAX) on the host's 16 threads; a call

@@ -135,11 +135,8 @@ def test_a_task_in_a_room_of_its_own_is_named_only_by_its_registry_line():
         module, _, cls = entry.partition(":")
         own = PKG.parent / (module.replace(".", "/") + ".py")
         assert own.exists(), entry
-        names = (
-            module,
-            cls,
-            f"from {module.rpartition('.')[0]} import {module.rpartition('.')[2]}",
-        )
+        parent, _, leaf = module.rpartition(".")
+        names = (module, cls, f"from {parent} import {leaf}")
         found = [
             f"{p.relative_to(PKG)}: {n}"
             for p in sorted(PKG.rglob("*.py")) if p not in (own, PKG / "env" / "tasks.py")
