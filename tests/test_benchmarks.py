@@ -53,3 +53,32 @@ def test_peers_report_times_follow_the_budget_and_the_gpu_rows_are_compared():
                                                            "150 s"]  # fmt: skip
     assert rep.main_setting({"vicjax_td3/gpu": {}, "brax_sac/gpu": {}}) == "gpu"
     assert rep.main_setting({"vicjax_td3/suited": {}, "vicjax_td3/gpu": {}}) == "suited"
+
+
+def test_finger_link_reads_the_thesis_point_above_the_tcp_and_ends_the_return_at_arrival():
+    """A TCP that rises to 4 cm below its goal and stays: at the TCP it never arrives, at a
+    point 5.6 cm above it arrives at the step where the TCP passes 9.1 cm below, and holds.
+    Catches the offset's sign flipped (the point read below the TCP: no arrival), the return
+    summed past the first arrival (the thesis's episode ends there) and held read anywhere but
+    the last hold_steps steps."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    fl = _bench.load("finger_link")
+    env = SimpleNamespace(success_dist=0.035, hold_steps=5, dist_scale=100.0,
+                          success_bonus=2000.0, axis_bonus=0.0, axis_tol=0.01)  # fmt: skip
+    z = np.concatenate([np.linspace(-0.20, -0.04, 17), np.full(13, -0.04)])  # 30 steps
+    pos = np.zeros((30, 1, 3))
+    pos[:, 0, 2] = z
+    goal = np.zeros((1, 3))
+    per = fl.measured(pos, goal, [0.0, fl.CODE_OFFSET, -fl.CODE_OFFSET], env)
+    assert not per[0.0]["success"][0] and not per[0.0]["held"][0]
+    assert per[0.0]["return"][0] == pytest.approx(-100.0 * np.abs(z).sum())
+    up = per[fl.CODE_OFFSET]
+    first = int(np.argmax(np.abs(z + fl.CODE_OFFSET) <= 0.035))
+    assert up["success"][0] and up["held"][0]
+    want = -100.0 * np.abs(z[: first + 1] + fl.CODE_OFFSET).sum() + 2000.0
+    assert up["return"][0] == pytest.approx(want)
+    assert not per[-fl.CODE_OFFSET]["success"][0]
+    assert fl.CODE_OFFSET == pytest.approx(0.056)

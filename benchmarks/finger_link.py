@@ -1,0 +1,175 @@
+"""Success where the thesis's lift code measures it, beside the TCP's (issue 33, SPEC 2b).
+
+`python benchmarks/finger_link.py MEMBER [MEMBER ...] [--constants A [A ...]]
+    [--offsets 0 1 2 3 4 5 5.6 6 7 8] [--out F]`
+
+The thesis's lift code reads two different points. Its law's x_m is the toolbox forward
+kinematics plus 0.445 m in z (Listing 3, line 301); its reward and success read the Gazebo link
+`left_inner_finger`, minus 0.0682 m in x and nothing in z (lines 108-110). Its reach code reads
+the same link minus 0.0682 m in x and 0.066 + 0.435 m in z, and its law x_m = the forward
+kinematics alone (Listing 2, lines 106-108 and 264); the reach succeeds in the thesis's figures
+within 2.5 cm, so there the two points coincide to within that radius. The lift drops the
+z correction and adds 0.445 m to x_m instead, so its measured point lies 0.066 + 0.435 - 0.445
+= 5.6 cm above the point its law drives to the goal (within the reach's 2.5 cm), the gripper
+held still. A point fixed on the gripper moves with it, so this is a constant offset in z.
+
+This script judges saved members (their own evaluation episodes, the engine they trained in)
+and reads, from each episode's recorded TCP path (`Evaluation.frames.pos`, every one of the
+episode's steps, run on to the limit), what the thesis would have measured at a point `h`
+above the TCP, for each offset: success (within success_dist at some step), held (within it
+for the last hold_steps steps at the limit) and the thesis's return (-dist_scale |x_d - p_h|
+per step up to the first arrival, the success bonus at it; the episode ends there). At h = 0
+it must give the judged result again (success, held and return, checked: it raises
+otherwise). `--constants` adds the member's controller under those constant actions on the
+same episodes (the law's K = k_high a for `vic`; what a constant K measures at the finger).
+
+The learned members were trained on the TCP's reward, so their rows say what the thesis's
+measurement would report of those policies, not what a policy trained on it would learn.
+Writes JSON (default results/thesis_code_study/finger_link.json) after every row; a run again
+with the same --out keeps the rows it has and adds the rest.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+import time
+from datetime import date
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from vicjax import evaluation  # noqa: E402
+from vicjax.trainer import BIN_NAMES, mass_bins  # noqa: E402
+
+# The offset the code's constants imply (m): the lift's measured point above its law's point.
+CODE_OFFSET = 0.066 + 0.435 - 0.445
+
+
+def measured(pos, goal, offsets, env) -> dict:
+    """Success, held and the thesis's return per episode at each offset (m, up).
+
+    pos (T, B, 3) the TCP after each step, goal (B, 3), env the judged `EnvParams`."""
+    steps = pos.shape[0]
+    r, hold = float(env.success_dist), int(env.hold_steps)
+    out = {}
+    for h in offsets:
+        p = pos + np.array([0.0, 0.0, h])
+        diff = goal[None] - p
+        dist = np.linalg.norm(diff, axis=-1)  # (T, B)
+        near = dist <= r
+        success = near.any(axis=0)
+        first = np.where(success, near.argmax(axis=0), steps - 1)  # the episode's last step
+        upto = np.arange(steps)[:, None] <= first[None]
+        bonus = (
+            env.success_bonus
+            + env.axis_bonus * (np.abs(diff[..., 0]) < env.axis_tol)
+            + env.axis_bonus * (np.abs(diff[..., 1]) < env.axis_tol)
+        )
+        arrival = near & (np.arange(steps)[:, None] == first)
+        reward = -env.dist_scale * dist + np.where(arrival, bonus, 0.0)
+        ret = (reward * upto).sum(axis=0)
+        held = near[steps - hold :].all(axis=0)
+        out[h] = {"success": success, "held": held, "return": ret}
+    return out
+
+
+def summarise(per: dict, mass) -> dict:
+    bins = np.asarray(mass_bins(mass))
+    rows = {}
+    for h, m in per.items():
+        row = {k: float(np.mean(v)) for k, v in m.items()}
+        row["by_mass"] = {
+            name: {k: float(np.mean(v[bins[:, b]])) for k, v in m.items()}
+            for b, name in enumerate(BIN_NAMES)
+            if bins[:, b].any()
+        }
+        rows[f"{h * 100:g}cm"] = row
+    return rows
+
+
+def check_tcp(per0: dict, judged: dict, where: str) -> None:
+    """h = 0 is the TCP: the judging's own success, held and return, or this reading is wrong."""
+    pairs = (("success", "success_rate"), ("held", "held_rate"), ("return", "episode_reward"))
+    for ours, theirs in pairs:
+        a, b = float(np.mean(per0[ours])), float(judged[theirs])
+        if not np.isclose(a, b, rtol=1e-4, atol=1e-3):
+            raise AssertionError(f"{where}: {ours} at the TCP read {a}, the judging says {b}")
+
+
+def variant(member: Path) -> str | None:
+    """The member's variant as its study's summary.csv names it (None outside a study)."""
+    summary = member.parent.parent / "summary.csv"
+    if not summary.exists():
+        return None
+    for row in csv.DictReader(summary.open()):
+        if f"member_{int(row['member']):03d}" == member.name:
+            return f"{row['variant']}, seed {row['seed']}"
+    return None
+
+
+def one(member: Path, constant, offsets) -> dict:
+    j = evaluation.judge(member, constant=constant, baselines=False)
+    ev = j.episodes
+    pos = np.asarray(ev.frames.pos, np.float64)
+    goal = np.asarray(ev.goal, np.float64)
+    if pos.shape[1] != int(j.result["episodes"]):
+        raise ValueError(
+            f"{member}: one round of {pos.shape[1]} environments, judged {j.result['episodes']}"
+        )
+    per = measured(pos, goal, [0.0, *offsets], j.config.hyper().env)
+    check_tcp(per[0.0], j.result, f"{member} {constant}")
+    return {
+        "member": member.name,
+        "variant": variant(member),
+        "policy": "learned" if constant is None else {"constant_action": list(constant)},
+        "episodes": int(pos.shape[1]),
+        "at": summarise(per, np.asarray(ev.mass)),
+    }
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("members", nargs="+", type=Path)
+    ap.add_argument("--constants", nargs="*", type=float, default=[], help="actions in [-1, 1]")
+    offsets = [1, 2, 3, 4, 5, 5.6, 6, 7, 8]
+    ap.add_argument("--offsets", nargs="*", type=float, default=offsets, help="cm up")
+    ap.add_argument("--out", type=Path, default=ROOT / "results/thesis_code_study/finger_link.json")
+    a = ap.parse_args(argv)
+    offsets = [round(o / 100.0, 6) for o in a.offsets]
+    # resumable: rows already in --out are kept, and the file is rewritten after every row
+    prior = json.loads(a.out.read_text()) if a.out.exists() else {}
+    rows, seconds = prior.get("rows", []), prior.get("seconds", 0.0)
+    done = {(r["member"], json.dumps(r["policy"])) for r in rows}
+    a.out.parent.mkdir(parents=True, exist_ok=True)
+    for m in a.members:
+        for c in [None, *([x] for x in a.constants)]:
+            policy = "learned" if c is None else {"constant_action": c}
+            if (m.name, json.dumps(policy)) in done:
+                continue
+            t = time.time()
+            rows.append(one(m, c, offsets))
+            seconds += time.time() - t
+            row = rows[-1]["at"]
+            tcp, up = row["0cm"]["success"], row.get("5.6cm", {}).get("success", float("nan"))
+            print(f"{m.name} {c or 'learned'}: success at the TCP {tcp:.3f}, at +5.6 cm {up:.3f}"
+                  f" ({time.time() - t:.0f} s)", flush=True)  # fmt: skip
+            result = {
+                "date": date.today().isoformat(),
+                "command": "python benchmarks/finger_link.py " + " ".join(argv or sys.argv[1:]),
+                "code_offset_m": CODE_OFFSET,
+                "seconds": round(seconds, 1),
+                "rows": rows,
+            }
+            a.out.write_text(json.dumps(result, indent=2) + "\n")
+    print(f"wrote {a.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
