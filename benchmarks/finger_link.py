@@ -1,7 +1,7 @@
 """Success where the thesis's lift code measures it, beside the TCP's (issue 33, SPEC 2b).
 
 `python benchmarks/finger_link.py MEMBER [MEMBER ...] [--constants A [A ...]]
-    [--offsets 0 1 2 3 4 5 5.6 6 7 8] [--out F]`
+    [--offsets 1 2 3 4 5 5.6 6 7 8] [--lateral 0 -1.75] [--out F]`
 
 The thesis's lift code reads two different points. Its law's x_m is the toolbox forward
 kinematics plus 0.445 m in z (Listing 3, line 301); its reward and success read the Gazebo link
@@ -12,6 +12,9 @@ within 2.5 cm, so there the two points coincide to within that radius. The lift 
 z correction and adds 0.445 m to x_m instead, so its measured point lies 0.066 + 0.435 - 0.445
 = 5.6 cm above the point its law drives to the goal (within the reach's 2.5 cm), the gripper
 held still. A point fixed on the gripper moves with it, so this is a constant offset in z.
+One more shift the code does not tell: if its 0.0682 m was measured with the gripper open (as
+the reach runs), the lift's finger, closed on the 5 cm cube, sits up to (85 - 50) / 2 = 1.75 cm
+nearer the centre, so its point also lies up to 1.75 cm along -x (`--lateral`).
 
 This script judges saved members (their own evaluation episodes, the engine they trained in)
 and reads, from each episode's recorded TCP path (`Evaluation.frames.pos`, every one of the
@@ -52,14 +55,15 @@ CODE_OFFSET = 0.066 + 0.435 - 0.445
 
 
 def measured(pos, goal, offsets, env) -> dict:
-    """Success, held and the thesis's return per episode at each offset (m, up).
+    """Success, held and the thesis's return per episode at each offset (dx, dz) (m: along
+    world x, and up) of the point read from the TCP.
 
     pos (T, B, 3) the TCP after each step, goal (B, 3), env the judged `EnvParams`."""
     steps = pos.shape[0]
     r, hold = float(env.success_dist), int(env.hold_steps)
     out = {}
-    for h in offsets:
-        p = pos + np.array([0.0, 0.0, h])
+    for dx, dz in offsets:
+        p = pos + np.array([dx, 0.0, dz])
         diff = goal[None] - p
         dist = np.linalg.norm(diff, axis=-1)  # (T, B)
         near = dist <= r
@@ -75,8 +79,16 @@ def measured(pos, goal, offsets, env) -> dict:
         reward = -env.dist_scale * dist + np.where(arrival, bonus, 0.0)
         ret = (reward * upto).sum(axis=0)
         held = near[steps - hold :].all(axis=0)
-        out[h] = {"success": success, "held": held, "return": ret}
+        out[(dx, dz)] = {"success": success, "held": held, "return": ret}
     return out
+
+
+def name(dx: float, dz: float) -> str:
+    """A row's key: "tcp", "z+5.6cm" or "x-1.75cm z+5.6cm"."""
+    if dx == 0 and dz == 0:
+        return "tcp"
+    z = f"z{dz * 100:+.3g}cm"
+    return z if dx == 0 else f"x{dx * 100:+.3g}cm {z}"
 
 
 def summarise(per: dict, mass) -> dict:
@@ -89,7 +101,7 @@ def summarise(per: dict, mass) -> dict:
             for b, name in enumerate(BIN_NAMES)
             if bins[:, b].any()
         }
-        rows[f"{h * 100:g}cm"] = row
+        rows[name(*h)] = row
     return rows
 
 
@@ -122,8 +134,8 @@ def one(member: Path, constant, offsets) -> dict:
         raise ValueError(
             f"{member}: one round of {pos.shape[1]} environments, judged {j.result['episodes']}"
         )
-    per = measured(pos, goal, [0.0, *offsets], j.config.hyper().env)
-    check_tcp(per[0.0], j.result, f"{member} {constant}")
+    per = measured(pos, goal, [(0.0, 0.0), *offsets], j.config.hyper().env)
+    check_tcp(per[(0.0, 0.0)], j.result, f"{member} {constant}")
     return {
         "member": member.name,
         "variant": variant(member),
@@ -139,9 +151,10 @@ def main(argv=None) -> int:
     ap.add_argument("--constants", nargs="*", type=float, default=[], help="actions in [-1, 1]")
     offsets = [1, 2, 3, 4, 5, 5.6, 6, 7, 8]
     ap.add_argument("--offsets", nargs="*", type=float, default=offsets, help="cm up")
+    ap.add_argument("--lateral", nargs="*", type=float, default=[0.0, -1.75], help="cm along x")
     ap.add_argument("--out", type=Path, default=ROOT / "results/thesis_code_study/finger_link.json")
     a = ap.parse_args(argv)
-    offsets = [round(o / 100.0, 6) for o in a.offsets]
+    offsets = [(round(x / 100.0, 6), round(z / 100.0, 6)) for x in a.lateral for z in a.offsets]
     # resumable: rows already in --out are kept, and the file is rewritten after every row
     prior = json.loads(a.out.read_text()) if a.out.exists() else {}
     rows, seconds = prior.get("rows", []), prior.get("seconds", 0.0)
@@ -156,8 +169,8 @@ def main(argv=None) -> int:
             rows.append(one(m, c, offsets))
             seconds += time.time() - t
             row = rows[-1]["at"]
-            tcp, up = row["0cm"]["success"], row.get("5.6cm", {}).get("success", float("nan"))
-            print(f"{m.name} {c or 'learned'}: success at the TCP {tcp:.3f}, at +5.6 cm {up:.3f}"
+            tcp, up = row[name(0, 0)]["success"], row.get(name(0, CODE_OFFSET), {}).get("success")
+            print(f"{m.name} {c or 'learned'}: success at the TCP {tcp:.3f}, at +5.6 cm {up}"
                   f" ({time.time() - t:.0f} s)", flush=True)  # fmt: skip
             result = {
                 "date": date.today().isoformat(),

@@ -72,13 +72,19 @@ def test_finger_link_reads_the_thesis_point_above_the_tcp_and_ends_the_return_at
     pos = np.zeros((30, 1, 3))
     pos[:, 0, 2] = z
     goal = np.zeros((1, 3))
-    per = fl.measured(pos, goal, [0.0, fl.CODE_OFFSET, -fl.CODE_OFFSET], env)
-    assert not per[0.0]["success"][0] and not per[0.0]["held"][0]
-    assert per[0.0]["return"][0] == pytest.approx(-100.0 * np.abs(z).sum())
-    up = per[fl.CODE_OFFSET]
+    up_, down = (0.0, fl.CODE_OFFSET), (0.0, -fl.CODE_OFFSET)
+    side = (0.032, fl.CODE_OFFSET)
+    per = fl.measured(pos, goal, [(0.0, 0.0), up_, down, side], env)
+    assert not per[(0.0, 0.0)]["success"][0] and not per[(0.0, 0.0)]["held"][0]
+    assert per[(0.0, 0.0)]["return"][0] == pytest.approx(-100.0 * np.abs(z).sum())
+    up = per[up_]
     first = int(np.argmax(np.abs(z + fl.CODE_OFFSET) <= 0.035))
     assert up["success"][0] and up["held"][0]
     want = -100.0 * np.abs(z[: first + 1] + fl.CODE_OFFSET).sum() + 2000.0
     assert up["return"][0] == pytest.approx(want)
-    assert not per[-fl.CODE_OFFSET]["success"][0]
+    assert not per[down]["success"][0]
+    # 3.2 cm to the side: within 3.5 cm as it passes the goal's height, 3.58 cm off at rest
+    # (1.6 cm above): arrived, not held (a lateral offset dropped would hold)
+    assert per[side]["success"][0] and not per[side]["held"][0]
     assert fl.CODE_OFFSET == pytest.approx(0.056)
+    assert fl.name(0.0, 0.0) == "tcp" and fl.name(-0.0175, 0.056) == "x-1.75cm z+5.6cm"
