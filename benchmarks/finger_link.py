@@ -28,8 +28,9 @@ same episodes (the law's K = k_high a for `vic`; what a constant K measures at t
 
 The learned members were trained on the TCP's reward, so their rows say what the thesis's
 measurement would report of those policies, not what a policy trained on it would learn.
-Writes JSON (default results/thesis_code_study/finger_link.json) after every row; a run again
-with the same --out keeps the rows it has and adds the rest.
+Prints each variant's learned rows over its seeds (mean, 95% CI half-width: Student t) at the
+TCP and at the code's point. Writes JSON (default results/thesis_code_study/finger_link.json)
+after every row; a run again with the same --out keeps the rows it has and adds the rest.
 """
 
 from __future__ import annotations
@@ -48,6 +49,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from vicjax import evaluation  # noqa: E402
+from vicjax.compare import over_seeds  # noqa: E402
 from vicjax.trainer import BIN_NAMES, mass_bins  # noqa: E402
 
 # The offset the code's constants imply (m): the lift's measured point above its law's point.
@@ -145,6 +147,39 @@ def one(member: Path, constant, offsets) -> dict:
     }
 
 
+TABLE = ("tcp", "z+5.6cm", "x-1.75cm z+5.6cm")
+
+
+def by_variant(rows: list[dict]) -> dict:
+    """Each variant's learned rows over its seeds (`vicjax.compare.over_seeds`), at the TCP and
+    at the code's point (with and without the lateral shift): success, held, return."""
+    groups: dict[str, list[dict]] = {}
+    for r in rows:
+        if r["policy"] == "learned" and r["variant"]:
+            groups.setdefault(r["variant"].split(", seed")[0], []).append(r)
+    return {
+        v: {
+            at: {k: over_seeds([r["at"][at][k] for r in rs]) for k in ("success", "held", "return")}
+            for at in TABLE
+            if all(at in r["at"] for r in rs)
+        }
+        for v, rs in groups.items()
+    }
+
+
+def print_table(table: dict) -> None:
+    def cell(s):
+        half = (s["ci95"][1] - s["ci95"][0]) / 2
+        return f"{s['mean']:.3g} ± {half:.2g}" if half == half else f"{s['mean']:.3g}"
+
+    print("| variant | at | seeds | success | held | return |\n|---|---|---|---|---|---|")
+    for v, ats in table.items():
+        for at, m in ats.items():
+            seeds = m["success"]["seeds"]
+            print(f"| {v} | {at} | {seeds} | {cell(m['success'])} | {cell(m['held'])} "
+                  f"| {cell(m['return'])} |")  # fmt: skip
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("members", nargs="+", type=Path)
@@ -178,8 +213,11 @@ def main(argv=None) -> int:
                 "code_offset_m": CODE_OFFSET,
                 "seconds": round(seconds, 1),
                 "rows": rows,
+                "by_variant": by_variant(rows),
             }
             a.out.write_text(json.dumps(result, indent=2) + "\n")
+    if rows:
+        print_table(by_variant(rows))
     print(f"wrote {a.out}")
     return 0
 
