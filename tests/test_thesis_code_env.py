@@ -292,3 +292,30 @@ def test_thesis_code_configs_carry_the_code_noise_in_raw_action_units():
         assert t.explore_noise == pytest.approx(0.1 / k)
         assert t.target_noise == pytest.approx(0.1 / k)
         assert t.target_noise_clip == pytest.approx(0.2 / k)
+
+
+def test_the_measured_point_is_observed_rewarded_and_judged_while_the_law_drives_the_tcp():
+    """env.measure_offset (the thesis lift code's finger-link point, 5.6 cm above the point
+    its law drives; benchmarks/finger_link.py): from the same start, a step with and without
+    it moves the arm identically, while the observation's point, the per-axis distance and
+    the reward's distance are the TCP's plus the offset. Both in the one compiled step (the
+    offset is traced). Catches the offset fed to the law (the physics would differ), left out
+    of the observation, the metrics or the reward, or applied with its sign flipped."""
+    _, transition = _env("plain")
+    reset, _, _ = _programs()
+    off = np.array([0.0, 0.0, 0.056])
+    p0, p1 = _params(), _params()._replace(measure_offset=tuple(off))
+    a = _actions((1.0, 1.0, 1.0))
+    s0, s1 = reset(jax.random.PRNGKey(0), p0), reset(jax.random.PRNGKey(0), p1)
+    np.testing.assert_array_equal(np.asarray(s0.data.qpos), np.asarray(s1.data.qpos))
+    seen0, seen1 = (np.asarray(E.UR5Env.obs_position(s.obs)) for s in (s0, s1))
+    np.testing.assert_allclose(seen1 - seen0, np.tile(off, (N, 1)), atol=1e-5)
+    n0, n1 = transition(s0, a, p0), transition(s1, a, p1)
+    np.testing.assert_array_equal(np.asarray(n0.data.qpos), np.asarray(n1.data.qpos))
+    tcp = np.asarray(E.UR5Env.obs_position(n0.obs))  # offset 0: the TCP itself
+    np.testing.assert_allclose(np.asarray(E.UR5Env.obs_position(n1.obs)), tcp + off, atol=1e-5)
+    goal = np.asarray(n1.goal)
+    np.testing.assert_allclose(np.asarray(n1.metrics.dist), np.abs(goal - tcp - off), atol=1e-5)
+    d0, d1 = (np.linalg.norm(goal - tcp - o, axis=1) for o in (0.0, off))
+    assert not np.asarray(n1.metrics.success).any()  # no arrival bonus in the first step
+    np.testing.assert_allclose(np.asarray(n1.reward - n0.reward), -100.0 * (d1 - d0), atol=1e-3)

@@ -131,6 +131,11 @@ class EnvSection:
         _PAR.payload_comp, "traced", 0.0, 2.0,
         doc="fraction of the held cube's weight the servos feed forward (1: the true mass)",
     )  # fmt: skip
+    measure_offset: tuple[float, float, float] = _f(
+        _PAR.measure_offset, "traced", -0.2, 0.2, contract=True,
+        doc="m, world: the point observed, rewarded and judged, from the TCP the law drives "
+        "(the thesis lift code's finger link: [0, 0, 0.056])",
+    )  # fmt: skip
     success_dist: float = _f(
         _PAR.success_dist, "traced", 0.0, 0.5, doc="m; thesis 0.035 lift, 0.025"
     )
@@ -318,6 +323,7 @@ class Config:
             mass_low=e.mass_range[0],
             mass_high=e.mass_range[1],
             success_dist=e.success_dist,
+            measure_offset=tuple(e.measure_offset),
             axis_tol=e.axis_tol,
             drop_dist=e.drop_dist,
             controller=dyn.CONTROLLERS.index(e.controller),

@@ -182,6 +182,11 @@ class EnvParams(NamedTuple):
     # the stricter "held" success can tell a hold from a pass-through.
     end_on_success: Any = True
     hold_steps: Any = 5  # held: within success_dist at the last step and the hold_steps before
+    # The point the policy observes, the reward pays and success and held judge, from the TCP
+    # (m, world axes); the law drives the TCP whatever it is. The thesis's lift code reads its
+    # success at a finger link 5.6 cm above the point its law drives (SPEC 2b;
+    # benchmarks/finger_link.py derives it): (0, 0, 0.056) is that lift as its code measured.
+    measure_offset: Any = (0.0, 0.0, 0.0)
     # The precision lift's reward (env.task = "precision"): hold_bonus per step within
     # success_dist, minus stiffness_cost per step per kN/m of the mean translational K
     hold_bonus: float = 10.0

@@ -15,6 +15,8 @@ joint servos, or the torque law) and the physics engine (`vicjax.env.engines`: M
 MuJoCo). The law's inputs come from the law's own model of the arm (`vicjax.arm_model`), and
 observations, reward and termination from the law's DH kinematics of qpos, so nothing here
 reads an engine's internals: this module is where the world's state becomes the law's inputs.
+The law drives the TCP; what is observed, rewarded and judged is the measured point, the TCP
+unless `EnvParams.measure_offset` moves it (the thesis lift code's finger link, SPEC 2b).
 
 Timing of a control step (admittance interfaces): the law runs on the state read at the start
 of the step; the servos' joint target then moves linearly from the measured q to the IK
@@ -68,6 +70,12 @@ from vicjax.env.types import (
     StepMetrics,
     check_config,
 )
+
+
+def measured(p, offset):
+    """The point observed, rewarded and judged: the TCP p (..., 3) + offset (m, world;
+    EnvParams.measure_offset)."""
+    return p + jnp.asarray(offset, p.dtype)
 
 
 class _Keys(NamedTuple):
@@ -128,9 +136,10 @@ class UR5Env(Environment):
         d = Physics(st.qpos, jnp.zeros((r.mj_model.nv,), dtype), ctrl, sensed)
         zeros3 = jnp.zeros((3,), dtype)
         t0 = jnp.zeros((), jnp.int32)
-        obs = self.observe(d, self.task.setpoint(st.goal, t0, params), zeros3, t0)
+        offset = params.measure_offset
+        obs = self.observe(d, self.task.setpoint(st.goal, t0, params), zeros3, t0, offset)
         false, zero = jnp.zeros((), bool), jnp.zeros((), dtype)
-        to_goal = st.goal - kinematics.tcp_pose(st.q_arm)[0]
+        to_goal = st.goal - measured(kinematics.tcp_pose(st.q_arm)[0], offset)
         heading = to_goal / jnp.maximum(jnp.linalg.norm(to_goal), 1e-6)
         return EnvState(
             data=d,
@@ -147,7 +156,7 @@ class UR5Env(Environment):
             final_obs=obs,
             metrics=StepMetrics(
                 success=false,
-                dist=jnp.abs(st.goal - kinematics.tcp_pose(st.q_arm)[0]),
+                dist=jnp.abs(to_goal),
                 dropped=false,
                 diverged=false,
                 mass=mass,
@@ -180,7 +189,7 @@ class UR5Env(Environment):
         diverged = ~(jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel)))
         diverged |= jnp.any(jnp.abs(d.qvel[r.arm_dof]) > MAX_JOINT_SPEED)
         p, _ = self.tcp(d)
-        diff = x_d - p
+        diff = x_d - measured(p, params.measure_offset)
         dropped = ~diverged & task.dropped(self, d, p, state.t, params)
         force = jnp.where(diverged, 0.0, task.contact(self, d, state.mass))
         peak_force = jnp.maximum(state.peak_force, force)
@@ -198,7 +207,8 @@ class UR5Env(Environment):
         overshoot = jnp.maximum(state.overshoot, past)
         # no NaN leaves the environment: a diverged state is reported, then reset by `step`
         x_next = task.setpoint(state.goal, t, params)  # what the next step's law aims at
-        obs = jnp.where(diverged, 0.0, self.observe(d, x_next, action, t))
+        seen = self.observe(d, x_next, action, t, params.measure_offset)
+        obs = jnp.where(diverged, 0.0, seen)
         return state._replace(
             data=d,
             prev_action=action,
@@ -238,18 +248,19 @@ class UR5Env(Environment):
         """(q, qpos): the arm grasping the cube at `point` (`arm.grasped`)."""
         return arm.grasped(self.robot, point, self.cfg.reset_ik_iters)
 
-    def grasp_at(self, state: EnvState, points) -> EnvState:
+    def grasp_at(self, state: EnvState, points, params: EnvParams | None = None) -> EnvState:
         """`state` (a batch) with every environment's cube grasped at rest at `points` (B, 3),
         the fingers squeezing, the grasp height (grasp_z) theirs; goals, masses and counters
         unchanged. For tests, demos and scripted hand-overs (a scripted grasp between an
-        approach and a lift policy)."""
+        approach and a lift policy). `params` (default EnvParams') says the measured point."""
         r = self.robot
+        offset = (params or self.default_params()).measure_offset
 
         def one(d, point, goal, t, prev):
             q, qpos = self._grasped(point)
             ctrl = d.ctrl.at[r.finger_act].set(0.0).at[r.arm_act].set(self.interface.arm_ctrl(q))
             d = d._replace(qpos=qpos, qvel=jnp.zeros_like(d.qvel), ctrl=ctrl)
-            return d, self.observe(d, goal, prev, t)
+            return d, self.observe(d, goal, prev, t, offset)
 
         data, obs = jax.vmap(one)(state.data, points, state.goal, state.t, state.prev_action)
         grasp_z = jnp.asarray(points, state.grasp_z.dtype)[:, 2]
@@ -261,7 +272,8 @@ class UR5Env(Environment):
 
     @staticmethod
     def obs_position(obs):
-        """The TCP position (m) an observation carries: its first three entries unscaled."""
+        """The measured point (m; the TCP + EnvParams.measure_offset) an observation carries:
+        its first three entries unscaled."""
         lo, hi = jnp.asarray(WORKSPACE_LOW), jnp.asarray(WORKSPACE_HIGH)
         return lo + (obs[..., :3] + 1.0) * (hi - lo) / 2.0
 
@@ -273,16 +285,18 @@ class UR5Env(Environment):
             raise ValueError("env.obs = 'thesis' carries no time (a schedule needs rich*)")
         return obs[..., 12]
 
-    def observe(self, d: Physics, goal, prev_action, t):
+    def observe(self, d: Physics, goal, prev_action, t, offset=(0.0, 0.0, 0.0)):
         """thesis: [p, x_d] scaled over the workspace to [-1, 1]; rich adds pdot (m/s), the
         previous action and the elapsed fraction of the episode; rich_error adds the goal
-        error in centimetres (see OBS_MODES)."""
+        error in centimetres (see OBS_MODES). p is the measured point: the TCP + `offset`
+        (EnvParams.measure_offset)."""
         lo, hi = jnp.asarray(WORKSPACE_LOW), jnp.asarray(WORKSPACE_HIGH)
 
         def scale(x):
             return 2.0 * (x - lo) / (hi - lo) - 1.0
 
         p, pdot = self.tcp(d)
+        p = measured(p, offset)
         parts = [scale(p), scale(goal)]
         if self.cfg.obs != "thesis":
             frac = t.astype(p.dtype) / self.cfg.episode_steps
