@@ -194,6 +194,8 @@ def main(argv=None) -> int:
     prior = json.loads(a.out.read_text()) if a.out.exists() else {}
     rows, seconds = prior.get("rows", []), prior.get("seconds", 0.0)
     done = {(r["member"], json.dumps(r["policy"])) for r in rows}
+    command = "python benchmarks/finger_link.py " + " ".join(argv or sys.argv[1:])
+    commands = [*prior.get("commands", []), command]  # each run that added rows
     a.out.parent.mkdir(parents=True, exist_ok=True)
     for m in a.members:
         for c in [None, *([x] for x in a.constants)]:
@@ -209,7 +211,7 @@ def main(argv=None) -> int:
                   f" ({time.time() - t:.0f} s)", flush=True)  # fmt: skip
             result = {
                 "date": date.today().isoformat(),
-                "command": "python benchmarks/finger_link.py " + " ".join(argv or sys.argv[1:]),
+                "commands": commands,
                 "code_offset_m": CODE_OFFSET,
                 "seconds": round(seconds, 1),
                 "rows": rows,
