@@ -134,7 +134,9 @@ def _other_value(key, v):
     if isinstance(v, bool):
         return not v
     if isinstance(v, tuple):
-        return tuple(x + (1 if isinstance(x, int) else 0.5) for x in v)
+        hi = vcfg.fields()[key].metadata["hi"]
+        step = 0.5 if hi is None else min(0.5, (hi - max(v)) / 2)  # inside a bounded range
+        return tuple(x + (1 if isinstance(x, int) else step) for x in v)
     if isinstance(v, int):
         return v * 2 if v > 0 else 1
     if math.isinf(v):
@@ -216,11 +218,13 @@ def test_a_policy_is_judged_on_other_episodes_but_never_under_another_contract()
     assert vcfg.for_judging(trained, [f"env.k_range=[{int(lo)}, {int(hi)}]"]) == trained
     contract = [k for k, f in vcfg.fields().items() if f.metadata["contract"]]
     assert set(contract) == {"env.phase", "env.controller", "env.interface", "env.obs",
-                             "env.law", "env.k_range", "env.k_fixed"}  # fmt: skip
+                             "env.law", "env.k_range", "env.k_fixed",
+                             "env.measure_offset"}  # fmt: skip
     for bad, field in (
         ('env.obs="thesis"', "env.obs"),
         ("env.k_range=[0.0, 8000.0]", "env.k_range"),
         ('env.controller="fixed"', "env.controller"),
+        ("env.measure_offset=[0.0, 0.0, 0.056]", "env.measure_offset"),
         ("td3.lr=0.1", "td3.lr"),
         ("env.nope=1", "env.nope"),
         ("env.success_dist=-1.0", "env.success_dist"),
