@@ -99,8 +99,8 @@ def summarise(per: dict, mass) -> dict:
     for h, m in per.items():
         row = {k: float(np.mean(v)) for k, v in m.items()}
         row["by_mass"] = {
-            name: {k: float(np.mean(v[bins[:, b]])) for k, v in m.items()}
-            for b, name in enumerate(BIN_NAMES)
+            bin_name: {k: float(np.mean(v[bins[:, b]])) for k, v in m.items()}
+            for b, bin_name in enumerate(BIN_NAMES)
             if bins[:, b].any()
         }
         rows[name(*h)] = row
