@@ -48,8 +48,12 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+
 from vicjax import evaluation  # noqa: E402
 from vicjax.compare import over_seeds  # noqa: E402
+from vicjax.env.tasks import thesis_reward  # noqa: E402
 from vicjax.trainer import BIN_NAMES, mass_bins  # noqa: E402
 
 # The offset the code's constants imply (m): the lift's measured point above its law's point.
@@ -72,13 +76,10 @@ def measured(pos, goal, offsets, env) -> dict:
         success = near.any(axis=0)
         first = np.where(success, near.argmax(axis=0), steps - 1)  # the episode's last step
         upto = np.arange(steps)[:, None] <= first[None]
-        bonus = (
-            env.success_bonus
-            + env.axis_bonus * (np.abs(diff[..., 0]) < env.axis_tol)
-            + env.axis_bonus * (np.abs(diff[..., 1]) < env.axis_tol)
-        )
         arrival = near & (np.arange(steps)[:, None] == first)
-        reward = -env.dist_scale * dist + np.where(arrival, bonus, 0.0)
+        # the env's own reward of a step (one place for its terms), over steps and episodes
+        step_reward = jax.vmap(jax.vmap(lambda d, a: thesis_reward(d, a, env)))
+        reward = np.asarray(step_reward(jnp.asarray(diff), jnp.asarray(arrival)), np.float64)
         ret = (reward * upto).sum(axis=0)
         held = near[steps - hold :].all(axis=0)
         out[(dx, dz)] = {"success": success, "held": held, "return": ret}
