@@ -13,6 +13,8 @@
 #                                                # the host's CPU threads (C engine), resumable
 #   bash benchmarks/gpu_session.sh place-study   # issue 34: the place study (5 seeds, baselines)
 #                                                # on the host's CPU threads (C engine), resumable
+#   bash benchmarks/gpu_session.sh finger-study  # issue 33: the thesis code's lift trained at
+#                                                # its finger-link point (C engine), resumable
 #   bash benchmarks/gpu_session.sh verdict-search LIMIT STUDY VERDICT_DIR [verdict args]
 #                                                # a verdict's searches (C engine) on the host's
 #                                                # threads, resumable batch by batch; its
@@ -121,6 +123,15 @@ precision-seeds)
         --set 'sweep.seeds=[5,6,7,8,9]' --set train.baselines=false --out /tmp/pls --resume \
         2>&1 | quiet | tee -a "$out/seeds59.log" | tail -30
     tar -czf "$out/seeds59.tar.gz" --exclude=partial -C /tmp pls
+    ;;
+finger-study)
+    # issue 33: the thesis code's lift trained where its code measures (experiments/
+    # thesis_code_finger.toml, C engine, CPU JAX as the study ran) on the host's 16 threads;
+    # the study lives in /tmp, which a warm machine keeps, so the next call resumes it
+    JAX_PLATFORMS=cpu timeout "${2:-540}" python3 -m vicjax.sweep \
+        --config experiments/thesis_code_finger.toml --out /tmp/tcf --resume \
+        2>&1 | quiet | tee -a "$out/thesis_code_finger.log" | tail -30
+    tar -czf "$out/thesis_code_finger.tar.gz" --exclude=partial -C /tmp tcf
     ;;
 verdict-search)
     shift
