@@ -17,17 +17,23 @@ the reach runs), the lift's finger, closed on the 5 cm cube, sits up to (85 - 50
 nearer the centre, so its point also lies up to 1.75 cm along -x (`--lateral`).
 
 This script judges saved members (their own evaluation episodes, the engine they trained in)
-and reads, from each episode's recorded TCP path (`Evaluation.frames.pos`, every one of the
+and reads, from each episode's recorded path (`Evaluation.frames.pos`, every one of the
 episode's steps, run on to the limit), what the thesis would have measured at a point `h`
 above the TCP, for each offset: success (within success_dist at some step), held (within it
 for the last hold_steps steps at the limit) and the thesis's return (-dist_scale |x_d - p_h|
-per step up to the first arrival, the success bonus at it; the episode ends there). At h = 0
-it must give the judged result again (success, held and return, checked: it raises
-otherwise). `--constants` adds the member's controller under those constant actions on the
+per step up to the first arrival, the success bonus at it; the episode ends there). At the
+point the member was judged at it must give the judged result again (success, held and
+return, checked: it raises otherwise). `--constants` adds the member's controller under those constant actions on the
 same episodes (the law's K = k_high a for `vic`; what a constant K measures at the finger).
 
-The learned members were trained on the TCP's reward, so their rows say what the thesis's
-measurement would report of those policies, not what a policy trained on it would learn.
+The recorded path is the member's measured point: the TCP, unless its `env.measure_offset`
+moved it (experiments/thesis_code_finger.toml trains at the code's point). The reading takes
+that offset off again, so offsets are always from the TCP; the check is then made at the
+member's own point (the TCP, or z + 5.6 cm for such a member).
+
+The members of results/thesis_code_study were trained on the TCP's reward, so their rows say
+what the thesis's measurement would report of those policies, not what a policy trained on it
+would learn.
 Prints each variant's learned rows over its seeds (mean, 95% CI half-width: Student t) at the
 TCP and at the code's point. Writes JSON (default results/thesis_code_study/finger_link.json)
 after every row; a run again with the same --out keeps the rows it has and adds the rest.
@@ -108,8 +114,9 @@ def summarise(per: dict, mass) -> dict:
     return rows
 
 
-def check_tcp(per0: dict, judged: dict, where: str) -> None:
-    """h = 0 is the TCP: the judging's own success, held and return, or this reading is wrong."""
+def check_judged(per0: dict, judged: dict, where: str) -> None:
+    """At the member's own measured point (the TCP unless its env.measure_offset moves it): the
+    judging's own success, held and return, or this reading is wrong."""
     pairs = (("success", "success_rate"), ("held", "held_rate"), ("return", "episode_reward"))
     for ours, theirs in pairs:
         a, b = float(np.mean(per0[ours])), float(judged[theirs])
@@ -137,8 +144,14 @@ def one(member: Path, constant, offsets) -> dict:
         raise ValueError(
             f"{member}: one round of {pos.shape[1]} environments, judged {j.result['episodes']}"
         )
-    per = measured(pos, goal, [(0.0, 0.0), *offsets], j.config.hyper().env)
-    check_tcp(per[(0.0, 0.0)], j.result, f"{member} {constant}")
+    env = j.config.hyper().env
+    own = np.asarray(env.measure_offset, np.float64)
+    if own[1] != 0.0:
+        raise ValueError(f"{member}: a measure_offset along y ({own.tolist()}) is not read here")
+    judged_at = (round(float(own[0]), 6), round(float(own[2]), 6))
+    pos = pos - own  # the TCP's path, whatever point the member was judged at
+    per = measured(pos, goal, list(dict.fromkeys([(0.0, 0.0), judged_at, *offsets])), env)
+    check_judged(per[judged_at], j.result, f"{member} {constant}")
     return {
         "member": member.name,
         "variant": variant(member),

@@ -246,7 +246,7 @@ class EnvState(NamedTuple):
 class Frame(NamedTuple):
     """What a rollout records of one environment at one step (for plots and videos)."""
 
-    pos: jax.Array  # (3,) TCP position, m
+    pos: jax.Array  # (3,) the measured point (the TCP + EnvParams.measure_offset), m
     dist: jax.Array  # (3,) |x_d - p| per axis, m
     stiffness: jax.Array  # (3,) translational stiffness the action chose, N/m
     qpos: jax.Array  # (nq,) the whole scene's joint positions (to replay and render)
