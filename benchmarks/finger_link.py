@@ -23,8 +23,9 @@ above the TCP, for each offset: success (within success_dist at some step), held
 for the last hold_steps steps at the limit) and the thesis's return (-dist_scale |x_d - p_h|
 per step up to the first arrival, the success bonus at it; the episode ends there). At the
 point the member was judged at it must give the judged result again (success, held and
-return, checked: it raises otherwise). `--constants` adds the member's controller under those constant actions on the
-same episodes (the law's K = k_high a for `vic`; what a constant K measures at the finger).
+return, checked: it raises otherwise). `--constants` adds the member's controller under those
+constant actions on the same episodes (the law's K = k_high a for `vic`; what a constant K
+measures at the finger).
 
 The recorded path is the member's measured point: the TCP, unless its `env.measure_offset`
 moved it (experiments/thesis_code_finger.toml trains at the code's point). The reading takes
