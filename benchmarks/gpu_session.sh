@@ -46,6 +46,14 @@ verdict_run() {  # LIMIT STUDY DIR [verdict args]: a verdict, then its folder ba
         | tee -a "$out/verdict.log" | tail -60
     cp "$dir"/* "$out/"
 }
+cpu_sweep() {  # LIMIT NAME CONFIG: a sweep on the host's threads (C engine, CPU JAX as the
+    # studies ran) in /tmp/NAME, which a warm machine keeps, so the next call resumes it; its
+    # small files come back as $OUT/NAME.tar.gz (the partial checkpoint stays)
+    local limit=$1 name=$2 config=$3
+    JAX_PLATFORMS=cpu timeout "$limit" python3 -m vicjax.sweep --config "$config" \
+        --out "/tmp/$name" --resume 2>&1 | quiet | tee -a "$out/$name.log" | tail -30
+    tar -czf "$out/$name.tar.gz" --exclude=partial -C /tmp "$name"
+}
 case "${1:-bench-train}" in
 lift-video)
     # the README's GIF and curves: a trained lift, rendered with the GPU's EGL
@@ -126,12 +134,8 @@ precision-seeds)
     ;;
 finger-study)
     # issue 33: the thesis code's lift trained where its code measures (experiments/
-    # thesis_code_finger.toml, C engine, CPU JAX as the study ran) on the host's 16 threads;
-    # the study lives in /tmp, which a warm machine keeps, so the next call resumes it
-    JAX_PLATFORMS=cpu timeout "${2:-540}" python3 -m vicjax.sweep \
-        --config experiments/thesis_code_finger.toml --out /tmp/tcf --resume \
-        2>&1 | quiet | tee -a "$out/thesis_code_finger.log" | tail -30
-    tar -czf "$out/thesis_code_finger.tar.gz" --exclude=partial -C /tmp tcf
+    # thesis_code_finger.toml) on the host's 16 threads
+    cpu_sweep "${2:-540}" thesis_code_finger experiments/thesis_code_finger.toml
     ;;
 verdict-search)
     shift
@@ -147,12 +151,9 @@ verdict-search-mjx)
     verdict_run "$@" --search-only --search-engine mjx
     ;;
 place-study)
-    # the place study as its config runs it (C engine, CPU JAX) on the host's 16 threads; a call
-    # that stops before the judging is resumed by the next on the same warm machine
-    JAX_PLATFORMS=cpu timeout "${2:-540}" python3 -m vicjax.sweep \
-        --config experiments/place_study.toml --out /tmp/place --resume \
-        2>&1 | quiet | tee -a "$out/place_study.log" | tail -30
-    tar -czf "$out/place_study.tar.gz" --exclude=partial -C /tmp place
+    # the place study as its config runs it on the host's 16 threads; a call that stops
+    # before the judging is resumed by the next on the same warm machine
+    cpu_sweep "${2:-540}" place experiments/place_study.toml
     ;;
 precision-torque)
     # the precision study's torque vic members alone (5 seeds, 200 iterations), for a short call
