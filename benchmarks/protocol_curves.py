@@ -13,7 +13,8 @@ those it computes, per member:
 - "most learning within `early` episodes", as the thesis states it: the fraction of the rise
   from the first chunk's mean (the warm-up's random actions) to the last `window` episodes'
   mean that the 20-episode mean at episode `early` has made (above 0.5: most of it), and the
-  episode at which the 20-episode mean first reaches 90% of that rise.
+  episode at which the 20-episode mean first reaches 90% of that rise (neither where the
+  return does not rise).
 
 Prints a table per variant (mean over seeds, 95% CI half-width: Student t), writes
 OUT/protocol_curves.json and OUT/protocol_curves.png (a panel per variant: each seed's chunk
@@ -69,7 +70,7 @@ def early_learning(counts, means, window: int, early: int) -> dict:
     rise = end - start
     at = int(np.searchsorted(done, early))  # the chunk in which episode `early` ends
     at = min(at, len(counts) - 1)
-    frac = float((short[at] - start) / rise) if rise != 0 else math.nan
+    frac = float((short[at] - start) / rise) if rise > 0 else math.nan  # no rise: no share
     reached = np.nonzero(short >= start + 0.9 * rise)[0] if rise > 0 else []
     return {
         "first_chunk_return": start,

@@ -43,9 +43,14 @@ def test_early_learning_reads_the_share_of_the_rise_at_the_episode_asked():
     late = pc.early_learning(counts, [0.0] * 40 + [100.0] * 20, window=100, early=100)
     assert late["fraction_of_rise_at_100"] == 0.0
     assert late["episode_at_90pct"] == 220
-    # A run that never rises has no 90% episode.
+    # A run that never rises (or falls) has no share of a rise and no 90% episode: a
+    # fraction of a negative "rise" would read as learning.
     flat = pc.early_learning(counts, [5.0] * 60, window=100, early=100)
     assert flat["episode_at_90pct"] is None
+    assert math.isnan(flat["fraction_of_rise_at_100"])
+    falls = pc.early_learning(counts, [5.0] * 10 + [-5.0] * 50, window=100, early=100)
+    assert math.isnan(falls["fraction_of_rise_at_100"])
+    assert falls["episode_at_90pct"] is None
 
 
 def test_main_writes_a_table_per_variant_from_a_sweep_folder(tmp_path):
