@@ -34,7 +34,6 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
 SHORT = 20  # episodes in the mean read at episode `early` (4 chunks of the protocol)
 
 
