@@ -34,6 +34,10 @@ from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from vicjax.compare import over_seeds  # noqa: E402
+
 SHORT = 20  # episodes in the mean read at episode `early` (4 chunks of the protocol)
 
 
@@ -65,7 +69,8 @@ def early_learning(counts, means, window: int, early: int) -> dict:
     first = int(np.argmax(counts > 0))
     start = float(np.asarray(means, np.float64)[first])
     short = running_mean(counts, means, SHORT)
-    end = float(running_mean(counts, means, window)[-1])
+    avg = running_mean(counts, means, window)
+    end = float(avg[-1])
     rise = end - start
     at = int(np.searchsorted(done, early))  # the chunk in which episode `early` ends
     at = min(at, len(counts) - 1)
@@ -74,7 +79,7 @@ def early_learning(counts, means, window: int, early: int) -> dict:
     return {
         "first_chunk_return": start,
         "final_running_average": end,
-        "max_running_average": float(np.nanmax(running_mean(counts, means, window))),
+        "max_running_average": float(np.nanmax(avg)),
         "episodes": int(done[-1]),
         f"mean_{SHORT}_at_{early}": float(short[at]),
         f"fraction_of_rise_at_{early}": frac,
@@ -90,17 +95,12 @@ def _member(out: Path, member: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _ci(values) -> tuple[float, float]:
-    from scipy import stats
-
-    x = np.asarray([v for v in values if v is not None and np.isfinite(v)], np.float64)
-    if len(x) == 0:
+    """(mean, 95% CI half-width) over seeds of the finite values (`compare.over_seeds`)."""
+    x = [v for v in values if v is not None and np.isfinite(v)]
+    if not x:
         return math.nan, math.nan
-    half = (
-        stats.t.ppf(0.975, len(x) - 1) * x.std(ddof=1) / math.sqrt(len(x))
-        if len(x) > 1
-        else math.nan
-    )
-    return float(x.mean()), float(half)
+    s = over_seeds(x)
+    return s["mean"], s["ci95"][1] - s["mean"]
 
 
 def _cell(t: dict, key: str, digits: int = 0) -> str:

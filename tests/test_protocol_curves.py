@@ -73,3 +73,12 @@ def test_main_writes_a_table_per_variant_from_a_sweep_folder(tmp_path):
     assert out["by_variant"]["b"]["final_running_average"][0] == 2000.0
     assert [r["member"] for r in out["members"]["b"]] == [1, 3]
     assert (tmp_path / "protocol_curves.png").stat().st_size > 0
+
+
+def test_the_ci_over_seeds_leaves_out_runs_without_a_value():
+    # Catches a half-width dropped or taken over the wrong count (a None, "never at 90%",
+    # or a NaN share counted as a seed): two seeds 1 and 3 give 2 ± t(1) * 1.
+    mean, half = pc._ci([1.0, None, 3.0, float("nan")])
+    assert mean == 2.0
+    assert math.isclose(half, 12.706)
+    assert all(math.isnan(v) for v in pc._ci([None, float("nan")]))
