@@ -247,6 +247,38 @@ def test_searched_baselines_choose_on_selection_and_judge_on_test_episodes():
         compare.searched_baselines(sel_eps, test, [300.0] * 3, chosen=ch, oracles=("mass",))
 
 
+def test_verdict_variant_judges_its_own_members_from_its_own_program(tmp_path):
+    """`vicjax.verdict --variant`: in a sweep of several variants, only that variant's members
+    (by the sweep's summary.csv) and the best constant of the comparison that trained it.
+    Catches a verdict that judges another variant's members (pd's against vic's baselines), or
+    starts its searches from another program's grid (comparison_000 for the second program)."""
+    from vicjax import verdict
+
+    study, extra = tmp_path / "study", tmp_path / "seeds"
+    names = {study: ["a", "b", "a", "b"], extra: ["b", "b"]}
+    for folder, variants in names.items():
+        for i in range(len(variants)):
+            (folder / "members" / f"member_{i:03d}").mkdir(parents=True)
+        (folder / "summary.csv").write_text(
+            "member,seed,variant\n" + "".join(f"{i},{i},{v}\n" for i, v in enumerate(variants))
+        )
+    for n, (v, k) in enumerate((("a", 100.0), ("b", 200.0))):
+        (study / f"comparison_{n:03d}.json").write_text(json.dumps({
+            "member_values": [{"seed": 0, "variant": v}],
+            "best_constant": {"stiffness_n_per_m": [k] * 3}}))  # fmt: skip
+    dirs = verdict.member_dirs(study, [extra], "b")
+    assert [(d.parent.parent.name, d.name) for d in dirs] == [
+        ("study", "member_001"), ("study", "member_003"),
+        ("seeds", "member_000"), ("seeds", "member_001")]  # fmt: skip
+    assert len(verdict.member_dirs(study, [extra])) == 6  # no variant: every member
+    assert verdict.study_comparison(study, "b")["best_constant"]["stiffness_n_per_m"][0] == 200.0
+    assert verdict.study_comparison(study, None)["best_constant"]["stiffness_n_per_m"][0] == 100.0
+    with pytest.raises(SystemExit, match="variant 'c'"):
+        verdict.member_dirs(study, [], "c")
+    with pytest.raises(SystemExit, match="variant 'c'"):
+        verdict.study_comparison(study, "c")
+
+
 def test_verdict_ladder_and_seed_summary_keep_their_order_and_pairing():
     """vicjax.verdict's arithmetic on outcomes whose answers are known: the ladder's steps are
     (later - earlier) on the same episodes, and the summary's gain over a baseline is the

@@ -6,9 +6,11 @@ whose grid's best constant starts the search). The searches (`compare.searched_b
 the best constant K (K_x, K_y, K_z untied) and the best open-loop schedule of `--segments`
 per axis, chosen on `--selection-episodes` episodes, and each one's per-mass oracle, chosen
 per `--bin-kg` bin on `--per-bin-episodes` episodes of that bin. Then every member (STUDY's
-and those of each `--members` sweep folder: other seeds of the same config) and every
-baseline is judged on `--test-episodes` test episodes: return, held and success, and the
-paired per-episode gain of each member over each baseline with its 95% CI, and over seeds.
+and those of each `--members` sweep folder: other seeds of the same config; with `--variant`,
+only that variant's members of a sweep of several, on its own task, from the grid of the
+program that trained it) and every baseline is judged on `--test-episodes` test episodes:
+return, held and success, and the paired per-episode gain of each member over each baseline
+with its 95% CI, and over seeds.
 
 The ladder of the verdict, each step a paired difference on the test episodes: best
 constant -> best schedule (what timing adds) -> per-mass schedule (what knowing the mass
@@ -32,6 +34,7 @@ own mean K per step played without feedback, overall and per mass bin), which ne
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import sys
 import time
@@ -60,14 +63,34 @@ def episodes(cfg: vcfg.Config, seed: int, n: int) -> compare.Episodes:
     return compare.Episodes(progs, cfg.hyper(), jax.random.PRNGKey(seed), n)
 
 
-def member_dirs(study: Path, extra: list[Path]) -> list[Path]:
+def member_dirs(study: Path, extra: list[Path], variant: str | None = None) -> list[Path]:
+    """The members judged: every `members/member_*/` of STUDY and of each `extra` sweep
+    folder, or with `variant` those its `summary.csv` names under that variant (a sweep of
+    several variants keeps them side by side)."""
     dirs = []
     for folder in (study, *extra):
         found = sorted(p for p in (folder / "members").glob("member_*") if p.is_dir())
+        if variant is not None:
+            with open(folder / "summary.csv", newline="") as f:
+                mine = {int(r["member"]) for r in csv.DictReader(f) if r["variant"] == variant}
+            found = [p for p in found if int(p.name.split("_")[1]) in mine]
         if not found:
-            raise SystemExit(f"{folder}: no members/member_*/ folders")
+            raise SystemExit(f"{folder}: no members/member_*/ folders"
+                             + (f" of variant {variant!r}" if variant else ""))  # fmt: skip
         dirs += found
     return dirs
+
+
+def study_comparison(study: Path, variant: str | None) -> dict:
+    """The study's comparison whose grid's best constant starts the searches: its first
+    program's (`comparison_000.json`), or the one of the program that trained `variant`."""
+    if variant is None:
+        return json.loads((study / "comparison_000.json").read_text())
+    for path in sorted(study.glob("comparison_*.json")):
+        c = json.loads(path.read_text())
+        if any(v.get("variant") == variant for v in c["member_values"]):
+            return c
+    raise SystemExit(f"{study}: no comparison_*.json holds variant {variant!r}")
 
 
 def judge_members(
@@ -321,6 +344,8 @@ def main(argv=None) -> int:
                     help="the engine to search and judge in (default: the study's)")  # fmt: skip
     ap.add_argument("--search-engine", choices=ENGINES, default=None,
                     help="the searches' engine (default: the judging's)")  # fmt: skip
+    ap.add_argument("--variant", default=None,
+                    help="one variant of a sweep of several (summary.csv's name)")  # fmt: skip
     ap.add_argument("--search-only", action="store_true", help="stop after the choices")
     ap.add_argument("--twins-only", action="store_true",
                     help="the members against their open-loop twins alone")  # fmt: skip
@@ -333,15 +358,16 @@ def main(argv=None) -> int:
         if getattr(args, name) < 1:
             print(f"--{name.replace('_', '-')} must be >= 1", file=sys.stderr)
             return 2
+    dirs = member_dirs(args.study, args.members, args.variant)
     try:
-        cfg = vcfg.load(args.study / "config.toml")
+        # a variant's task is its members' (a sweep's config.toml is its base, before variants)
+        cfg = vcfg.load((dirs[0] if args.variant else args.study) / "config.toml")
         if args.engine:
             cfg = vcfg.with_values(cfg, {"env.engine": args.engine})
-        study = json.loads((args.study / "comparison_000.json").read_text())
+        study = study_comparison(args.study, args.variant)
     except (OSError, vcfg.ConfigError) as e:
         print(f"{args.study}: {e}", file=sys.stderr)
         return 2
-    dirs = member_dirs(args.study, args.members)
     args.out.mkdir(parents=True, exist_ok=True)
     search_path = args.out / "search.json"
     chosen = json.loads(search_path.read_text()) if search_path.exists() else {}
