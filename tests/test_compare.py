@@ -460,8 +460,10 @@ def test_batched_scores_are_each_schedule_judged_alone():
 
 def test_searched_stiffness_box_and_actions_follow_the_law():
     """A search's box and its N/m-to-action map are the law's: the text law's affine map over
-    its N/m range, the thesis code's K = k_high a per cm. Catches the code law's per-cm range
-    read as N/m (a search boxed into [0, 60] N/m) and the text law's map applied to it."""
+    its N/m range, the thesis code's K = k_high a per cm, and with env.code_k_range = "free"
+    the code law's [low, high] per cm. Catches the code law's per-cm range read as N/m (a
+    search boxed into [0, 60] N/m), the text law's map applied to it, and the free range's
+    floor ignored (its a = 0 read as K = 0)."""
     from types import SimpleNamespace
 
     from vicjax import dynamics as dyn
@@ -476,7 +478,19 @@ def test_searched_stiffness_box_and_actions_follow_the_law():
     hi = cfg.env.k_range[1] * dyn.CM_PER_M
     assert code.k_box() == (0.0, hi)
     np.testing.assert_allclose(code._actions([[0.0, hi / 2, hi]]), [[0.0, 0.5, 1.0]])
+    assert compare._lowest_action(code.progs.spec, code.hyper) == 0.0  # the grid from K = 0
     text, cfg = eps("experiments/precision_lift/torque_vic.toml")
     lo, hi = cfg.env.k_range
     assert text.k_box() == (max(lo, 0.0), hi)
     np.testing.assert_allclose(text._actions([[lo, hi]]), [[-1.0, 1.0]])
+    # the untried fix's range, [0, 60] per cm: a = -1 is K = 0, and the grid starts there
+    free = vcfg.with_values(vcfg.load("experiments/precision_lift/code_vic.toml"),
+                            {"env.code_k_range": "free", "env.k_range": (0.0, 60.0)})  # fmt: skip
+    progs = SimpleNamespace(spec=SimpleNamespace(env=SimpleNamespace(law="thesis_code")))
+    fe = compare.Episodes(progs, free.hyper(), jax.random.PRNGKey(0), 1)
+    assert fe.k_box() == (0.0, 6000.0)
+    np.testing.assert_allclose(fe._actions([[0.0, 3000.0, 6000.0]]), [[-1.0, 0.0, 1.0]])
+    assert compare._lowest_action(progs.spec, fe.hyper) == -1.0
+    np.testing.assert_allclose(
+        compare._stiffness(progs.spec, fe.hyper, [[-1.0, 0.0, 1.0]]), [[0.0, 3000.0, 6000.0]]
+    )

@@ -255,6 +255,9 @@ CODE = ['env.law="thesis_code"', "env.k_range=[-12.0, 12.0]", "env.k_fixed=4.8"]
         (["env.settle_dt=0.003"], r"env\.settle_dt .* whole number of physics steps"),
         (['env.servo="pid"'], r"env\.servo must be one of"),
         (['env.k_ad_sign="minus"'], r"env\.k_ad_sign must be one of"),
+        ([*CODE, "env.k_range=[0.0, 60.0]"], r"env\.code_k_range = 'free' departs"),
+        ([*CODE, 'env.code_k_range="free"', "env.k_range=[-60.0, 30.0]"], r"-high <= low < high"),
+        ([*CODE, 'env.code_k_range="free"', "env.k_range=[5.0, 5.0]"], r"-high <= low < high"),
     ],
 )
 def test_bad_thesis_code_settings_name_the_field(override, match):
@@ -263,6 +266,24 @@ def test_bad_thesis_code_settings_name_the_field(override, match):
     K = k a cannot express, and servo settings given to an arm without servos."""
     with pytest.raises(vcfg.ConfigError, match=match):
         vcfg.load(SMOKE, override)
+
+
+def test_free_code_range_spans_its_k_range_and_the_code_range_stays_k_a():
+    """env.code_k_range = "free" (the precision lift's untried fix): k_range [0, 60] per cm
+    maps a = -1, 0, 1 to K = 0, 30, 60 per cm for vic and pd, while the code's symmetric range
+    keeps K = k a (its floor exactly -1). Catches the floor not reaching ThesisCodeParams,
+    `thesis_code_impedance` ignoring it (for vic or pd), and the code's own map moved by it."""
+    a = jnp.array([-1.0, 0.0, 1.0])
+    free = vcfg.load(SMOKE, [*CODE, 'env.code_k_range="free"', "env.k_range=[0.0, 60.0]"])
+    code = free.hyper().env.code
+    assert (code.k_floor, code.k_high, code.k_pd_high) == (0.0, 60.0, 60.0)
+    for ctrl in ("vic", "pd"):
+        k = dyn.thesis_code_impedance(ctrl, a, code).k[:3]
+        np.testing.assert_allclose(k, [0.0, 30.0, 60.0])
+    own = vcfg.load(SMOKE, CODE).hyper().env.code
+    assert own.k_floor == -1.0
+    for ctrl in ("vic", "pd"):
+        np.testing.assert_array_equal(dyn.thesis_code_impedance(ctrl, a, own).k[:3], 12.0 * a)
 
 
 def test_config_builds_the_code_params_and_the_interface():

@@ -61,9 +61,47 @@ def check_shared_env(hyper: Hyper, members: int) -> None:
                 )
 
 
+def _k_span(spec, hyper, member=None) -> tuple[float, float]:
+    """vic's K at action -1 and +1, N/m per axis: the text law's k_range; the thesis_code
+    law's [k_floor k_high, k_high] per cm (the code's own K = k_high a on [-k_high, k_high]).
+    `member` picks one slot of a hyper stacked over member slots."""
+
+    def one(x):
+        x = np.asarray(x, np.float64)
+        return float(x if member is None else x.reshape(-1)[member])
+
+    if spec.env.law == "thesis_code":
+        c = hyper.env.code
+        hi = one(c.k_high) * dyn.CM_PER_M
+        return one(c.k_floor) * hi, hi
+    return one(hyper.env.law.k_low), one(hyper.env.law.k_high)
+
+
+def _stiffness(spec, hyper, actions) -> np.ndarray:
+    """vic's K (N/m, float64) of constant actions (member 0's range): the env's map, written
+    so that the code's symmetric range gives k_high a exactly (-1 + (a + 1) is a for the
+    float32 actions of a grid)."""
+    lo, hi = _k_span(spec, hyper, 0)
+    a = np.clip(np.asarray(actions, np.float64), -1.0, 1.0)
+    if spec.env.law == "thesis_code":
+        floor = lo / hi
+        return hi * (floor + 0.5 * (a + 1.0) * (1.0 - floor))
+    return np.asarray(dyn.action_to_stiffness(actions, np.float32(lo), np.float32(hi)))
+
+
+def _lowest_action(spec, hyper) -> float:
+    """Where a constant grid starts: the text law's whole range (-1); under the thesis_code
+    law the action of K = 0, or of the range's floor when it is above 0 (the code's K = k a
+    is negative for a < 0)."""
+    if spec.env.law != "thesis_code":
+        return -1.0
+    lo, hi = _k_span(spec, hyper, 0)
+    return float(2.0 * (max(lo, 0.0) - lo) / (hi - lo) - 1.0)
+
+
 def grid_actions(levels: int, low: float = -1.0) -> np.ndarray:
     """(levels^2, 3) constant actions: K_x = K_y on `levels` values, K_z on `levels`, over
-    [low, 1] (the thesis code's K = k a is negative for a < 0: its grid starts at 0)."""
+    [low, 1] (`_lowest_action`)."""
     v = np.linspace(low, 1.0, levels)
     return np.array([[a, a, z] for a in v for z in v], np.float32)
 
@@ -101,7 +139,7 @@ def compare(progs: Programs, actor, hyper: Hyper, key, n: int, levels: int) -> d
     # the rest run under member 0's environment with a per-slot controller
     ref = jax.tree.map(lambda x: np.broadcast_to(np.asarray(x)[0], np.shape(x)), hyper)
     vic, fixed = dyn.CONTROLLERS.index("vic"), dyn.CONTROLLERS.index("fixed")
-    actions = grid_actions(levels, 0.0 if progs.spec.env.law == "thesis_code" else -1.0)
+    actions = grid_actions(levels, _lowest_action(progs.spec, hyper))
     jobs = [(vic, Policy.CONSTANT, a) for a in actions]
     jobs += [(fixed, Policy.CONSTANT, np.zeros(act_dim)), (vic, Policy.RANDOM, np.zeros(act_dim))]
     results = []
@@ -134,11 +172,7 @@ def compare(progs: Programs, actor, hyper: Hyper, key, n: int, levels: int) -> d
             oracle_bins.append({"mass_kg": [float(edges[b]), float(edges[b + 1])], "constant": i})
     oracle_out = {k: v[oracle_idx, np.arange(len(mass))] for k, v in grid.items()}
 
-    law = ref.env.law
-    lo, hi = np.asarray(law.k_low)[0], np.asarray(law.k_high)[0]
-    k_grid = np.asarray(dyn.action_to_stiffness(actions, lo, hi))  # N/m (thesis_text)
-    if progs.spec.env.law == "thesis_code":
-        k_grid = actions * np.asarray(ref.env.code.k_high)[0] * dyn.CM_PER_M
+    k_grid = _stiffness(progs.spec, ref, actions)  # N/m
     coarse = np.asarray(mass_bins(mass))  # (E, bins) one-hot of BIN_NAMES
 
     def by_bin(o):
@@ -355,19 +389,14 @@ class Episodes:
         return self.hyper._replace(env=self.hyper.env._replace(controller=jnp.int32(vic)))
 
     def k_box(self) -> tuple[float, float]:
-        """The stiffness a search may choose, N/m per axis: the law's range, its non-negative
-        part (the thesis_code law's K = k_high a per cm, the text law's affine map in N/m)."""
-        if self.progs.spec.env.law == "thesis_code":
-            return 0.0, float(self.hyper.env.code.k_high) * dyn.CM_PER_M
-        law = self.hyper.env.law
-        return max(float(law.k_low), 0.0), float(law.k_high)
+        """The stiffness a search may choose, N/m per axis: the non-negative part of the law's
+        range (`_k_span`)."""
+        lo, hi = _k_span(self.progs.spec, self.hyper)
+        return max(lo, 0.0), hi
 
     def _actions(self, k):
-        k = np.asarray(k, np.float64)
-        if self.progs.spec.env.law == "thesis_code":
-            return k / (float(self.hyper.env.code.k_high) * dyn.CM_PER_M)
-        law = self.hyper.env.law
-        return dyn.stiffness_to_action(k, float(law.k_low), float(law.k_high))
+        lo, hi = _k_span(self.progs.spec, self.hyper)
+        return 2.0 * (np.asarray(k, np.float64) - lo) / (hi - lo) - 1.0
 
     def outcomes(self, schedule_k) -> dict[str, np.ndarray]:
         """Per-episode outcomes of the (S, 3) stiffness schedule (N/m) under the `vic` law."""

@@ -56,6 +56,8 @@ INF = math.inf
 # takes each phase's sign from its listing (the lift subtracts K_a (x_d - x_m), the approach adds
 # it); "restoring" adds it in both (Eq. 3.2's sign: the spring pulls toward the goal).
 K_AD_SIGNS = ("as_written", "restoring")
+# thesis_code's learned K range: the code's K = k a on [-k, k], or any [low, high] within it
+CODE_K_RANGES = ("symmetric", "free")
 # |K| per cm beyond which a thesis_code stiffness is taken for N/m written in the wrong law:
 # the code used +-12 (lift), +-6 (approach), +-60 (pd lift), 4.8 (fixed); at the lift's
 # t = 0.2 s its settled error map e <- e - (t^2 / M_d) (K - 1) e already diverges at K ~ 151.
@@ -105,6 +107,11 @@ class EnvSection:
         (_LAW.k_low, _LAW.k_high), "traced", -1e5, 1e5, contract=True,
         doc="K at action -1, +1 of vic and pd: N/m; thesis_code: per cm and symmetric, K = k a "
         "(code: +-12 lift, +-6 approach, +-60 pd lift)",
+    )  # fmt: skip
+    code_k_range: str = _f(
+        "symmetric", "host", choices=CODE_K_RANGES,
+        doc="thesis_code's k_range: symmetric, the code's K = k a; free, any [low, high] with "
+        "-high <= low < high (not the code's: e.g. [0, 60] puts a = 0 at 30 per cm)",
     )  # fmt: skip
     k_fixed: float = _f(
         _LAW.k_fixed,
@@ -305,8 +312,9 @@ class Config:
         # parameter sets are built whatever env.law is; the interface reads its own.
         base = dyn.thesis_code_params(e.phase)
         code = base._replace(
-            k_high=e.k_range[1],  # symmetric under thesis_code (checked): K = k_high a
+            k_high=e.k_range[1],  # symmetric (checked): K = k_high a, unless code_k_range free
             k_pd_high=e.k_range[1],
+            k_floor=e.k_range[0] / e.k_range[1] if e.k_range[1] else -1.0,
             k_fixed=e.k_fixed,
             k_rot=e.k_rot,
             eps=e.xi,
@@ -488,12 +496,18 @@ def _check_rules(cfg: Config) -> None:
 
 def _check_code_stiffness(e: EnvSection) -> None:
     """Under env.law = "thesis_code" K is per cm and the learned range symmetric (the code's
-    K = k a); a value past CODE_K_LIMIT is N/m meant for the text law."""
+    K = k a) unless env.code_k_range = "free"; a value past CODE_K_LIMIT is N/m meant for the
+    text law."""
     lo, hi = e.k_range
-    if lo != -hi:
+    if e.code_k_range == "symmetric" and lo != -hi:
         raise ConfigError(
             f"env.k_range must be symmetric, [-k, k], under env.law = 'thesis_code' (the code's "
-            f"K = k a), got {list(e.k_range)}"
+            f"K = k a), got {list(e.k_range)}; env.code_k_range = 'free' departs from the code"
+        )
+    if e.code_k_range == "free" and not -hi <= lo < hi:
+        raise ConfigError(
+            f"env.k_range must be [low, high] with -high <= low < high under env.code_k_range "
+            f"= 'free', got {list(e.k_range)}"
         )
     for key, v in (("env.k_range", hi), ("env.k_fixed", e.k_fixed), ("env.k_ad", e.k_ad)):
         if abs(v) > CODE_K_LIMIT:

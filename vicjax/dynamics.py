@@ -245,6 +245,10 @@ class ThesisCodeParams(NamedTuple):
     box_z_low: float  # m above grasp_z: lowest commanded z (see thesis_code_params)
     box_z_high: float  # m above grasp_z: highest commanded z
     # -- the same in every listing --
+    # K at action -1 as a fraction of k_high (k_pd_high): the code's -1 is K = k_high a on
+    # [-k_high, k_high]; 0 spans [0, k_high], the untried fix of precision_lift/REPORT.md (a
+    # departure from the code, env.code_k_range = "free")
+    k_floor: float = -1.0
     k_fixed: float = 4.8  # per cm, the `fixed` controller's K on x, y, z (L6:31; = 480 N/m)
     k_rot: float = 1000.0  # rotational K (L2:253, L3:290, L4:247, L5:290)
     k_a: float = 1.0  # admittance K_a, per cm (L2:83, L3:83, L4:80, L5:83)
@@ -303,16 +307,17 @@ def thesis_code_impedance(controller, action, p: ThesisCodeParams) -> Impedance:
     a in [-1, 1]^3 maps to K = k_high a (vic) or k_pd_high a (pd); `fixed` is the vic env stepped
     with the constant action k_fixed = 4.8 on every axis (L6:31). Actions outside [-1, 1] are
     clipped; the code added its Gaussian exploration noise (sigma 0.1 per cm) after the range
-    and did not clip it (TD3 listing, Listing 1, get_action)."""
+    and did not clip it (TD3 listing, Listing 1, get_action). With p.k_floor = 0 (not the
+    code's) the action spans [0, k_high] instead: K = k_high (a + 1) / 2."""
 
     def vic():
-        return action_to_stiffness(action, -p.k_high, p.k_high)
+        return action_to_stiffness(action, p.k_floor * p.k_high, p.k_high)
 
     def fixed():
         return jnp.full((3,), p.k_fixed, dtype=jnp.result_type(action))
 
     def pd():
-        return action_to_stiffness(action, -p.k_pd_high, p.k_pd_high)
+        return action_to_stiffness(action, p.k_floor * p.k_pd_high, p.k_pd_high)
 
     k_trans = _by_controller(controller, vic, fixed, pd)
     k = jnp.concatenate([k_trans, jnp.full((3,), p.k_rot, dtype=k_trans.dtype)])
