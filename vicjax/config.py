@@ -106,7 +106,7 @@ class EnvSection:
     k_range: tuple[float, float] = _f(
         (_LAW.k_low, _LAW.k_high), "traced", -1e5, 1e5, contract=True,
         doc="K at action -1, +1 of vic and pd: N/m; thesis_code: per cm and symmetric, K = k a "
-        "(code: +-12 lift, +-6 approach, +-60 pd lift)",
+        "(code: +-12 lift, +-6 approach, +-60 pd lift), unless env.code_k_range = free",
     )  # fmt: skip
     code_k_range: str = _f(
         "symmetric", "host", choices=CODE_K_RANGES,

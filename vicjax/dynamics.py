@@ -246,7 +246,7 @@ class ThesisCodeParams(NamedTuple):
     box_z_high: float  # m above grasp_z: highest commanded z
     # -- the same in every listing --
     # K at action -1 as a fraction of k_high (k_pd_high): the code's -1 is K = k_high a on
-    # [-k_high, k_high]; 0 spans [0, k_high], the untried fix of precision_lift/REPORT.md (a
+    # [-k_high, k_high]; 0 spans [0, k_high], try 3 of results/precision_lift/REPORT.md (a
     # departure from the code, env.code_k_range = "free")
     k_floor: float = -1.0
     k_fixed: float = 4.8  # per cm, the `fixed` controller's K on x, y, z (L6:31; = 480 N/m)
