@@ -96,7 +96,7 @@ def _lowest_action(spec, hyper) -> float:
     if spec.env.law != "thesis_code":
         return -1.0
     lo, hi = _k_span(spec, hyper, 0)
-    return float(2.0 * (max(lo, 0.0) - lo) / (hi - lo) - 1.0)
+    return float(dyn.stiffness_to_action(max(lo, 0.0), lo, hi))
 
 
 def grid_actions(levels: int, low: float = -1.0) -> np.ndarray:
@@ -395,8 +395,9 @@ class Episodes:
         return max(lo, 0.0), hi
 
     def _actions(self, k):
-        lo, hi = _k_span(self.progs.spec, self.hyper)
-        return 2.0 * (np.asarray(k, np.float64) - lo) / (hi - lo) - 1.0
+        return dyn.stiffness_to_action(
+            np.asarray(k, np.float64), *_k_span(self.progs.spec, self.hyper)
+        )
 
     def outcomes(self, schedule_k) -> dict[str, np.ndarray]:
         """Per-episode outcomes of the (S, 3) stiffness schedule (N/m) under the `vic` law."""
