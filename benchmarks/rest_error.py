@@ -1,26 +1,32 @@
-"""Where the thesis code's lift comes to rest, and why (issue 33): signed, with the servo apart.
+"""Where the thesis code's law comes to rest, and why (issue 33): signed, with the servo apart.
 
 `python benchmarks/rest_error.py [--config experiments/thesis_code/lift_vic_1_4kg.toml]
     [--masses 1 2 3 4] [--k 3 6 9 12] [--episodes 4] [--steps 50] [--out F]`
 
 Under the thesis code's law (SPEC 2b) the commanded position stops moving where the admittance
-balances: b = gamma_z + K e - m g - K_a e = 0 with e = x_d - x in cm, so the command's rest is
-e* = (m g - gamma_z) / (K - K_a), and gamma_z (the arm's own gravity term, J^-T g) pushes the
-command UP when it exceeds the cube's weight m g. The arm's TCP sits where its joint servo
-leaves it, which is below the command by the servo's sag under load ("plain" servo) or on it
-("gravcomp", which feeds the gravity torque forward). For each servo, mass and constant K
-(per cm, every axis), the thesis lift is stepped `--steps` control steps from its grasp
-(no early end) and the table gives, at the end, averaged over `--episodes` starts:
+balances: b = gamma + K e - w_o + s K_a e = 0 with e = x_d - x in cm, w_o the cube's weight
+m g e_z in the lift (zero in the approach) and s the sign the code gives K_a (-1 in the lift,
++1 in the approach). The command's rest is then x - x_d = (gamma - w_o) / (K + s K_a) per
+axis: gamma (the arm's own gravity term, J^-T g, which the vic and fixed wrenches add and pd's
+leaves out) pushes the command UP, and in the lift the cube's weight pulls it down. The arm's
+TCP sits where its joint servo leaves it, which is below the command by the servo's sag under
+load ("plain" servo) or on it ("gravcomp", which feeds the gravity torque forward). For each
+servo, mass and constant K (per cm, every axis), the phase is stepped `--steps` control steps
+from its start (no early end) and the table gives, at the end, averaged over `--episodes`
+starts:
 
 - `tcp`: x_z - x_d,z of the TCP (cm; positive = above the goal);
 - `cmd`: the last command's p_c,z - x_d,z (cm), and `sag` = tcp - cmd (the servo's share);
-- `gamma`: gamma_z (N) at the rest, `mg` the cube's weight (N);
-- `formula`: -(m g - gamma_z) / (K - K_a) (cm, as a height above the goal): the rest the
-  REPORT's formula gives (a loop settled with no sag);
+- `gamma`: gamma_z (N) at the rest, `w_o,z` the cube's weight in the lift (N; 0 in the
+  approach, which carries nothing);
+- `formula`: (gamma_z - w_o,z) / (K + s K_a) (cm, as a height above the goal): the rest of a
+  loop settled with no sag;
 - `with sag`: the same balance with the push the sag demands: at rest the command must lead
   the TCP by the sag every step, delta = 0.01 xddot t^2, so the admittance outputs
   b = m_d (cmd - tcp) / (0.01 t^2) (`sag push`, N), and the rest is
-  -(m g - gamma_z + b) / (K - K_a). It matching `tcp` says the loop has settled.
+  (gamma_z - w_o,z - b) / (K + s K_a). It matching `tcp` says the loop has settled;
+- `dist`: the TCP's distance from the goal over the three axes (cm), and the JSON's `*_xyz`
+  fields the same balance per axis (the approach's goal is off in x and y too).
 
 Writes the grid as JSON (default results/thesis_code_study/rest_error.json).
 """
@@ -72,7 +78,7 @@ def measure(cfg: vcfg.Config, masses, ks, episodes: int, steps: int, seed: int =
             ts = dyn.task_space(arm.jac, arm.mass, arm.bias, arm.grav, arm.jdot_qdot,
                                 p.law.singular_damping)  # fmt: skip
             tcp, _ = env.tcp(st.data)
-            return tcp[2] - st.goal[2], p_c[2] - st.goal[2], ts.gamma[2]
+            return tcp[:3] - st.goal[:3], p_c[:3] - st.goal[:3], ts.gamma[:3]
 
         return jax.vmap(probe)(s, act)
 
@@ -80,53 +86,63 @@ def measure(cfg: vcfg.Config, masses, ks, episodes: int, steps: int, seed: int =
     tcp, cmd, gamma = jax.block_until_ready(jax.jit(jax.vmap(one_mass))(jnp.asarray(masses)))
     wall = time.perf_counter() - t0
 
-    def cell(x, scale=1.0):
+    def cell(x, scale=1.0):  # (masses, ks, 3): the mean over the episodes
         x = np.asarray(x, np.float64) * scale
-        return x.reshape(len(masses), len(ks), episodes).mean(2)
+        return x.reshape(len(masses), len(ks), episodes, 3).mean(2)
 
-    g = float(params.code.gravity)
-    k_a = float(params.code.k_a)
-    mg = np.asarray(masses, np.float64)[:, None] * g
+    code = params.code
+    # w_o = m g times the phase's weight direction (e_z in the lift, 0 in the approach), in
+    # float64 as the rest of the balance
+    e_w = np.asarray(dyn.weight_wrench(cfg.env.phase, 1.0, 1.0), np.float64)[:3]
+    w_o = (np.asarray(masses, np.float64) * float(code.gravity))[:, None, None] * e_w
     gam = cell(gamma)
-    kk = np.asarray(ks, np.float64)[None, :] - k_a
-    formula = -(mg - gam) / kk
+    kk = (np.asarray(ks, np.float64) + float(code.k_a_sign) * float(code.k_a))[None, :, None]
+    formula = (gam - w_o) / kk
     tcp_cm, cmd_cm = cell(tcp, 100.0), cell(cmd, 100.0)
     # at rest the command leads the TCP by the servo's sag, so the admittance must push
     # m_d (cmd - tcp) / (0.01 t^2) every step: with it the balance predicts the TCP's rest
     t = float(cfg.env.control_dt)
-    lead = (
-        float(params.code.m_d) * (cmd_cm - tcp_cm) / 100.0 / (float(params.code.step_scale) * t**2)
-    )
-    with_sag = -(mg - gam + lead) / kk
+    lead = float(code.m_d) * (cmd_cm - tcp_cm) / 100.0 / (float(code.step_scale) * t**2)
+    with_sag = (gam - w_o - lead) / kk
+    z = (..., 2)
     return {
         "masses_kg": list(map(float, masses)),
         "k_per_cm": list(map(float, ks)),
         "episodes": episodes,
         "steps": steps,
-        "tcp_cm": tcp_cm.tolist(),
-        "cmd_cm": cmd_cm.tolist(),
-        "sag_cm": (tcp_cm - cmd_cm).tolist(),
-        "gamma_z_n": gam.tolist(),
-        "mg_n": mg[:, 0].tolist(),
-        "formula_cm": formula.tolist(),
-        "sag_push_n": lead.tolist(),
-        "formula_with_sag_cm": with_sag.tolist(),
+        "phase": cfg.env.phase,
+        "tcp_cm": tcp_cm[z].tolist(),
+        "cmd_cm": cmd_cm[z].tolist(),
+        "sag_cm": (tcp_cm - cmd_cm)[z].tolist(),
+        "gamma_z_n": gam[z].tolist(),
+        "mg_n": (np.asarray(masses, np.float64) * float(code.gravity)).tolist(),
+        "formula_cm": formula[z].tolist(),
+        "sag_push_n": lead[z].tolist(),
+        "formula_with_sag_cm": with_sag[z].tolist(),
+        "w_o_z_n": w_o[:, 0, 2].tolist(),
+        "distance_cm": np.linalg.norm(tcp_cm, axis=-1).tolist(),
+        "tcp_xyz_cm": tcp_cm.tolist(),
+        "gamma_xyz_n": gam.tolist(),
+        "sag_push_xyz_n": lead.tolist(),
+        "formula_with_sag_xyz_cm": with_sag.tolist(),
         "wall_s_with_compile": wall,
     }
 
 
 def table(servo: str, r: dict) -> str:
-    lines = [f"servo {servo}: cm above the goal (tcp, cmd, sag = tcp - cmd, formula); N",
-             "| m (kg) | K (/cm) | tcp | cmd | sag | formula | with sag | sag push | gamma_z | m g"
-             " |",
-             "|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    lines = [f"servo {servo}, {r['phase']}: cm above the goal (tcp, cmd, sag = tcp - cmd,"
+             " formula), dist (cm, 3 axes); N",
+             "| m (kg) | K (/cm) | tcp | cmd | sag | formula | with sag | sag push | gamma_z"
+             " | w_o,z | dist |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for i, m in enumerate(r["masses_kg"]):
         for j, k in enumerate(r["k_per_cm"]):
             lines.append(
-                f"| {m:.1f} | {k:.0f} | {r['tcp_cm'][i][j]:+.2f} | {r['cmd_cm'][i][j]:+.2f} | "
+                f"| {m:.1f} | {k:g} | {r['tcp_cm'][i][j]:+.2f} | {r['cmd_cm'][i][j]:+.2f} | "
                 f"{r['sag_cm'][i][j]:+.2f} | {r['formula_cm'][i][j]:+.2f} | "
                 f"{r['formula_with_sag_cm'][i][j]:+.2f} | {r['sag_push_n'][i][j]:.1f} | "
-                f"{r['gamma_z_n'][i][j]:.1f} | {r['mg_n'][i]:.1f} |"
+                f"{r['gamma_z_n'][i][j]:.1f} | {r['w_o_z_n'][i]:.1f} | "
+                f"{r['distance_cm'][i][j]:.2f} |"
             )
     return "\n".join(lines)
 
