@@ -403,7 +403,7 @@ def test_verdict_stiffness_by_mass_bins_each_seed_and_the_oracles(tmp_path):
     episodes' mean K, the constant oracle's K and the schedule oracle's mean over its segments.
     Catches episodes put in the neighbouring bin, seeds pooled into one line, a schedule read
     by its first segment instead of its time mean, and steps after an episode's end counted in
-    its mean K."""
+    its mean K; and a figure that cannot be drawn without the oracles."""
     from types import SimpleNamespace
 
     from vicjax import plots, verdict
@@ -427,6 +427,11 @@ def test_verdict_stiffness_by_mass_bins_each_seed_and_the_oracles(tmp_path):
     assert d["constant_oracle"] == [[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]]
     assert d["schedule_oracle"] == [[1.0, 2.0, 3.0], [8.0, 8.0, 8.0]]
     assert plots.verdict_stiffness(d, tmp_path / "k.png").stat().st_size > 0
+    # judged without oracles (`--oracles` and none): the table and the figure have the seeds
+    # alone; catches a figure that needs the constant oracle and dies after the judging
+    bare = verdict.stiffness_by_mass(members, {}, mass, edges)
+    assert "constant_oracle" not in bare and "schedule_oracle" not in bare
+    assert plots.verdict_stiffness(bare, tmp_path / "bare.png").stat().st_size > 0
 
     # mean_stiffness: episode 0 lives 2 of 3 steps, episode 1 all 3
     k = np.array([[[10.0] * 3, [1.0] * 3], [[20.0] * 3, [2.0] * 3], [[900.0] * 3, [3.0] * 3]])

@@ -209,7 +209,7 @@ def comparison_stiffness(comparison: dict, variants: dict, path: Path, period: f
 def verdict_stiffness(data: dict, path: Path) -> Path:
     """stiffness_by_mass.png of a verdict (`vicjax.verdict.stiffness_by_mass`): per axis, each
     seed's learned mean K against the mass bin's centre, the searched constant oracle's K and
-    the schedule oracle's mean K over the episode."""
+    the schedule oracle's mean K over the episode (each where the verdict searched it)."""
     plt = _plt()
     centre = np.mean(data["mass_kg"], axis=1)
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.6), sharex=True)
@@ -218,8 +218,9 @@ def verdict_stiffness(data: dict, path: Path) -> Path:
             y = [np.nan if k is None else k[a] for k in ks]
             ax.plot(centre, y, color="tab:blue", lw=0.8, alpha=0.6,
                     label="learned, one line a seed" if i == 0 else None)  # fmt: skip
-        ax.plot(centre, [k[a] for k in data["constant_oracle"]], "k-o", ms=3,
-                label="searched constant oracle")  # fmt: skip
+        if "constant_oracle" in data:  # a verdict may be judged without its oracles
+            ax.plot(centre, [k[a] for k in data["constant_oracle"]], "k-o", ms=3,
+                    label="searched constant oracle")  # fmt: skip
         if "schedule_oracle" in data:
             ax.plot(centre, [k[a] for k in data["schedule_oracle"]], "--s", color="tab:red",
                     ms=3, label="searched schedule oracle (mean over time)")  # fmt: skip
