@@ -236,6 +236,26 @@ def test_searched_baselines_choose_on_selection_and_judge_on_test_episodes():
     assert pat["schedule"]["pattern"] and not ch["schedule"]["pattern"]
     np.testing.assert_allclose(pat["schedule"]["stiffness_n_per_m"], want, atol=2 * tol)
     assert pat["schedule"]["engine"] == ch["schedule"]["engine"] == spec.env.engine
+    # within a budget of 2 batches a search: each choice says it stopped short and keeps its
+    # state; without the budget the searches go on from there to the unbudgeted choices (the
+    # schedule, made from the stopped constant, searched again from the constant's new
+    # point); a budget no larger leaves them as they are. Catches a budget's lower bound
+    # taken for a finished choice, and a schedule kept from a start that has moved.
+    cut = compare.search_choices(sel_eps, [300.0, 900.0, 300.0], 2, 1.0, 64, None, None, (),
+                                 max_batches=2)  # fmt: skip
+    for k in ("constant", "schedule"):
+        assert cut[k]["batches"] == 2 and not cut[k]["converged"] and "state" in cut[k], k
+        assert ch[k]["converged"] and "state" not in ch[k]
+    assert cut["schedule"]["start_n_per_m"] == np.repeat(
+        cut["constant"]["stiffness_n_per_m"], 2, 0).tolist()  # fmt: skip
+    compare.search_choices(sel_eps, [300.0, 900.0, 300.0], 2, 1.0, 64, cut,
+                           lambda c: pytest.fail("searched again"), (), max_batches=2)  # fmt: skip
+    went_on = compare.search_choices(sel_eps, [300.0, 900.0, 300.0], 2, 1.0, 64,
+                                     json.loads(json.dumps(cut)), None, ())  # fmt: skip
+    for k in ("constant", "schedule"):
+        a, b = went_on[k], ch[k]
+        assert a["stiffness_n_per_m"] == b["stiffness_n_per_m"], k
+        assert (a["evals"], a["batches"], a["converged"]) == (b["evals"], b["batches"], True), k
     # one oracle asked for: the other is neither searched nor judged; an unknown one refused
     one = compare.searched_baselines(
         sel_eps, test, [300.0, 900.0, 300.0], segments=2, bin_kg=1.0, per_bin=64,
@@ -372,7 +392,9 @@ def test_verdict_peak_force_by_mass_bins_each_baseline_and_seed():
     """The verdict's peak contact push against the mass (the place task's landing): per 1 kg
     bin of the test episodes, each baseline's and each seed's mean and 90th percentile.
     Catches episodes put in the neighbouring bin, a seed given a baseline's pushes, and the
-    table left out of the report where a task has contact."""
+    table left out of the report where a task has contact. And a choice its search's budget
+    stopped is named in the report as a lower bound (a finished one is not): catches a
+    budget's schedule reported as the best one."""
     from vicjax import verdict
 
     rng = np.random.default_rng(2)
@@ -396,6 +418,13 @@ def test_verdict_peak_force_by_mass_bins_each_baseline_and_seed():
     zero = [{"mean": 0.0, "p90": 0.0}] * 3  # a task without contact: no table
     quiet = {**d, "baselines": {"constant": zero}, "seeds": {"7": zero}}
     assert "Peak contact" not in verdict.markdown({**res, "peak_force_by_mass": quiet})
+    assert "lower bound" not in verdict.markdown(res)
+    chosen = {"constant": {"converged": True, "batches": 9},
+              "schedule": {"converged": False, "batches": 23, "evals": 1131,
+                           "state": {"step": [250.0, 125.0]}}}  # fmt: skip
+    md = verdict.markdown({**res, "chosen": chosen})
+    assert "The schedule search stopped at its budget" in md and "step still 250 N/m" in md
+    assert "constant search stopped" not in md
 
 
 def test_verdict_stiffness_by_mass_bins_each_seed_and_the_oracles(tmp_path):

@@ -97,6 +97,36 @@ def test_a_search_stopped_after_any_batch_resumes_to_the_same_result(pattern):
                 pattern=not pattern)  # fmt: skip
 
 
+@pytest.mark.parametrize("pattern", [False, True])
+def test_a_search_stopped_by_its_batch_budget_says_so_and_goes_on_exactly(pattern):
+    """`max_batches` stops the search after that many whole batches (the start's counted):
+    the result says it has not converged, is no worse than its start and no better than the
+    whole search, and its `state` (through JSON) resumes to the whole search's result. The
+    unbudgeted search says it converged. Catches a budget counted in points or cut mid-batch
+    (the resume would differ), a stopped search reported as converged (a verdict would call a
+    lower bound the best schedule), and a state that loses its place."""
+    import json
+
+    f = lambda x: -np.sum((x - np.array([0.3, -1.7, 2.2])) ** 2)  # noqa: E731
+    args = ([0.0] * 3, 1.0, 0.05, -3.0, 3.0)
+    full = compass(_recording(f)[0], *args, pattern=pattern)
+    assert full.converged and full.batches > 4
+    cut = compass(_recording(f)[0], *args, pattern=pattern, max_batches=4)
+    assert cut.batches == 4 and not cut.converged
+    assert cut.start_value <= cut.value <= full.value
+    states = []
+    compass(_recording(f)[0], *args, pattern=pattern, on_batch=states.append)
+    after4 = states[2]  # on_batch runs after every batch but the start's
+    assert (cut.state.x, cut.state.step, cut.state.evals) == (after4.x, after4.step, after4.evals)
+    res = compass(_recording(f)[0], *args, pattern=pattern,
+                  resume=json.loads(json.dumps(cut.state.as_dict())))  # fmt: skip
+    np.testing.assert_array_equal(res.x, full.x)
+    assert (res.value, res.evals, res.batches, res.converged) == (
+        full.value, full.evals, full.batches, True)  # fmt: skip
+    with pytest.raises(ValueError, match="max_batches"):
+        compass(_recording(f)[0], *args, max_batches=0)
+
+
 def test_the_pattern_move_climbs_many_coordinates_a_batch():
     """30 dimensions (a 10-segment schedule's), a separable concave objective: with the
     pattern move the search ends at the same peak (to min_step) in under half the plain

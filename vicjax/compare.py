@@ -454,6 +454,7 @@ def search_schedule(
     resume: dict | None = None,
     on_batch=None,
     pattern: bool = False,
+    max_batches: int | None = None,
 ) -> dict:
     """The (segments, 3) open-loop stiffness schedule (segments = 1: a constant, K_x, K_y,
     K_z untied) with the highest mean return on `episodes`, found by `search.compass` (with
@@ -461,7 +462,9 @@ def search_schedule(
     K range (`Episodes.k_box`).
     Resumable: `on_batch(partial)` gets {"state": the compass state, "seconds": so far} after
     every batch, and `resume=partial` goes on from it (the seconds of an interrupted batch
-    are lost, not counted)."""
+    are lost, not counted). With `max_batches` the search stops after that many batches: the
+    choice then says `converged: false` and keeps its `state`, so a later search with a larger
+    budget (or none) goes on from it."""
     lo, hi = episodes.k_box()
     x0 = np.broadcast_to(np.asarray(start_k, np.float64), (segments, 3)).reshape(-1)
 
@@ -479,8 +482,9 @@ def search_schedule(
 
     res = search.compass(evaluate, np.clip(x0, lo, hi), step, min_step, lo, hi,
                          on_batch=batch if on_batch is not None else None,
-                         resume=resume["state"] if resume else None, pattern=pattern)  # fmt: skip
-    return {
+                         resume=resume["state"] if resume else None, pattern=pattern,
+                         max_batches=max_batches)  # fmt: skip
+    out = {
         "stiffness_n_per_m": res.x.reshape(segments, 3).tolist(),
         "selection_return": res.value,
         "start_return": res.start_value,
@@ -490,7 +494,12 @@ def search_schedule(
         "seconds": before + time.perf_counter() - t0,
         "pattern": pattern,
         "engine": episodes.progs.spec.env.engine,
+        "start_n_per_m": np.clip(x0, lo, hi).reshape(segments, 3).tolist(),
+        "converged": res.converged,
     }
+    if not res.converged:  # a budget's lower bound: what a larger budget goes on from
+        out["state"] = res.state.as_dict()
+    return out
 
 
 def oracle_edges(selection: Episodes, bin_kg: float) -> np.ndarray:
@@ -518,6 +527,7 @@ def search_choices(
     on_choice=None,
     oracles: tuple[str, ...] = ORACLES,
     pattern: bool = False,
+    max_batches: int | None = None,
 ) -> dict:
     """The choices of `searched_baselines`, made on `selection` (and `per_bin` for the
     oracles): "constant", "schedule", and "constant_oracle/B", "schedule_oracle/B" per mass
@@ -525,7 +535,10 @@ def search_choices(
     (a choice records its own). Resumable: `chosen` holds choices made before, which are
     not searched again, and under PARTIAL the state of a search stopped mid-way, which goes
     on from there; `on_choice(chosen)` is called after every new choice and every batch of a
-    search (to save it; PARTIAL is in it while a search is unfinished)."""
+    search (to save it; PARTIAL is in it while a search is unfinished).
+    `max_batches` budgets every search (`search_schedule`); a choice a smaller budget stopped
+    goes on from its state under a larger one (or none), and a choice made from a start
+    that has moved since (the schedule from a constant searched further) is searched again."""
     per_bin = _per_bin_episodes(selection, per_bin)
     chosen = dict(chosen or {})
     partial = dict(chosen.pop(PARTIAL, {}))
@@ -533,7 +546,19 @@ def search_choices(
     def saved():
         return {**chosen, PARTIAL: dict(partial)} if partial else dict(chosen)
 
-    def choose(name, fn):
+    def choose(name, fn, start):
+        start = np.asarray(start, np.float64)
+        c, p = chosen.get(name), partial.get(name)
+        if c is not None and "start_n_per_m" in c and not np.array_equal(c["start_n_per_m"],
+                                                                         start):  # fmt: skip
+            del chosen[name]  # made from where its start stood before it moved
+        elif c is not None and not c.get("converged", True):
+            if max_batches is None or c["batches"] < max_batches:
+                partial[name] = {"state": c["state"], "seconds": c["seconds"]}
+                del chosen[name]
+        if p is not None and not np.array_equal(np.reshape(p["state"]["path"][0][0], start.shape),
+                                                start):  # fmt: skip
+            partial.pop(name)  # in flight from a start that has moved since
         if name not in chosen:
 
             def on_batch(p):
@@ -541,23 +566,26 @@ def search_choices(
                 if on_choice is not None:
                     on_choice(saved())
 
-            chosen[name] = fn(resume=partial.get(name), on_batch=on_batch, pattern=pattern)
+            chosen[name] = fn(start, resume=partial.get(name), on_batch=on_batch,
+                              pattern=pattern, max_batches=max_batches)  # fmt: skip
             partial.pop(name, None)
             if on_choice is not None:
                 on_choice(saved())
         return chosen[name]
 
-    choose("constant", lambda **kw: search_schedule(selection, start_k, 1, **kw))
+    lo, hi = selection.k_box()
+    start_k = np.clip(np.broadcast_to(np.asarray(start_k, np.float64), (1, 3)), lo, hi)
+    choose("constant", lambda x0, **kw: search_schedule(selection, x0, 1, **kw), start_k)
     best = chosen["constant"]["stiffness_n_per_m"]
-    start = np.repeat(best, segments, 0)
-    choose("schedule", lambda **kw: search_schedule(selection, start, segments, **kw))
+    choose("schedule", lambda x0, **kw: search_schedule(selection, x0, segments, **kw),
+           np.repeat(best, segments, 0))  # fmt: skip
     edges = oracle_edges(selection, bin_kg)
     for name in _checked(oracles):
         start = chosen[name]["stiffness_n_per_m"]
         for b in range(len(edges) - 1):
             part = per_bin.with_masses(edges[b], edges[b + 1])
             span = [float(edges[b]), float(edges[b + 1])]
-            choose(f"{name}_oracle/{b}", functools.partial(_bin_search, part, span, start))
+            choose(f"{name}_oracle/{b}", functools.partial(_bin_search, part, span), start)
     return chosen
 
 
@@ -600,6 +628,7 @@ def searched_baselines(
     on_choice=None,
     oracles: tuple[str, ...] = ORACLES,
     pattern: bool = False,
+    max_batches: int | None = None,
 ) -> dict:
     """The strongest baselines without feedback, chosen on `selection` and judged on `test`
     (episodes no choice was made on): the best constant (searched, untied), the best open-loop
@@ -608,7 +637,8 @@ def searched_baselines(
     episodes of their own (an Episodes whose masses are set per bin), or a count of the
     selection's; on the test episodes each episode takes its bin's choice, in one pass).
     Per-episode test outcomes under "test", every choice and its cost under "chosen";
-    resumable, searched with the pattern move if `pattern` (`search_choices`)."""
+    resumable, searched with the pattern move if `pattern` and within `max_batches` a search
+    (`search_choices`)."""
     per_bin = _per_bin_episodes(selection, per_bin)
     for name, eps in (("baselines", selection), ("oracles", per_bin)):
         if np.array_equal(np.asarray(eps.key), np.asarray(test.key)):
@@ -616,8 +646,9 @@ def searched_baselines(
                 f"the {name} must be judged on other episodes than they were chosen on"
             )
     chosen = search_choices(
-        selection, start_k, segments, bin_kg, per_bin, chosen, on_choice, oracles, pattern
-    )
+        selection, start_k, segments, bin_kg, per_bin, chosen, on_choice, oracles, pattern,
+        max_batches,
+    )  # fmt: skip
     edges = oracle_edges(selection, bin_kg)
     return {"chosen": chosen, **judge_choices(chosen, test, edges, oracles)}
 

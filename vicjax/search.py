@@ -10,7 +10,9 @@ it moves only to a strictly better point, so its result is never worse than its 
 
 The search: from `x0` with step `step` (per dimension), score the 2 D neighbours x +- step e_i
 (clipped to the box); move to the best if it beats the current point, otherwise halve the
-step; stop when every step is below `min_step` or `max_evals` points were scored.
+step; stop when every step is below `min_step` (the search has converged) or `max_evals`
+points were scored, or after `max_batches` batches (a budget: the result is then a lower bound
+on what the search would reach, says so in `converged`, and carries the state to go on from).
 
 `pattern=True` adds one point to every batch after the first: the last batch's pattern move,
 x plus every coordinate's better neighbour that beat x (when two or more did), which the
@@ -60,6 +62,8 @@ class SearchResult:
     evals: int  # points scored (x0 included)
     batches: int  # calls of evaluate
     path: tuple  # ((x, value), ...) every accepted point, x0 first
+    converged: bool = True  # every step below min_step (False: stopped by a budget)
+    state: CompassState | None = None  # the state to resume from (as on_batch hands it)
 
 
 def compass(
@@ -73,9 +77,12 @@ def compass(
     on_batch: Callable[[CompassState], None] | None = None,
     resume: CompassState | dict | None = None,
     pattern: bool = False,
+    max_batches: int | None = None,
 ) -> SearchResult:
     """Compass search of `evaluate` over the box [lo, hi] (see the module docstring), with
-    the pattern move if `pattern`; `on_batch` and `resume` make it resumable."""
+    the pattern move if `pattern`; `on_batch` and `resume` make it resumable, and a search
+    stopped by `max_batches` (counted from the start, whole batches) goes on exactly from its
+    result's `state`."""
     x = np.asarray(x0, np.float64).copy()
     d = x.size
     step = np.broadcast_to(np.asarray(step, np.float64), (d,)).copy()
@@ -116,7 +123,10 @@ def compass(
         start, evals, batches = float(r.start_value), int(r.evals), int(r.batches)
         path = [(np.asarray(p, np.float64), float(v)) for p, v in r.path]
         seen = {tuple(float(c) for c in p) for p in r.seen}
-    while np.any(step >= min_step) and evals < max_evals:
+    if max_batches is not None and max_batches < 1:
+        raise ValueError(f"compass: max_batches must be >= 1, got {max_batches}")
+    while (np.any(step >= min_step) and evals < max_evals
+           and (max_batches is None or batches < max_batches)):  # fmt: skip
         cand = []
         for i in range(d):
             if step[i] < min_step[i]:
@@ -146,7 +156,8 @@ def compass(
             step = step / 2.0
         if on_batch is not None:
             on_batch(state())
-    return SearchResult(x, value, start, evals, batches, tuple(path))
+    return SearchResult(x, value, start, evals, batches, tuple(path),
+                        bool(np.all(step < min_step)), state())  # fmt: skip
 
 
 def _pattern_move(x, value, polls, scores, lo, hi) -> np.ndarray | None:

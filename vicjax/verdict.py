@@ -292,6 +292,13 @@ def markdown(res: dict) -> str:
             f"{g['held']['mean']:+.3f} [{hlo:+.3f}, {hhi:+.3f}] | "
             f"{g['seeds_above']} of {len(s['members'])} |"
         )
+    for name, c in res.get("chosen", {}).items():
+        if name != compare.PARTIAL and not c.get("converged", True):
+            lines += ["", f"The {name} search stopped at its budget (`--max-batches`): "
+                      f"{c['batches']} batches, {c['evals']} evaluations, its step still "
+                      f"{max(c['state']['step']):g} N/m (it converges below "
+                      f"{compare.SEARCH_MIN_STEP:g}): its choice is a lower bound on the best "
+                      f"{name.replace('_', ' ')}."]  # fmt: skip
     ln = s["learned"]
     lines += [
         "",
@@ -351,11 +358,14 @@ def main(argv=None) -> int:
                     help="the members against their open-loop twins alone")  # fmt: skip
     ap.add_argument("--pattern", action="store_true",
                     help="the compass's pattern move (many segments)")  # fmt: skip
+    ap.add_argument("--max-batches", type=int, default=None,
+                    help="stop each search after this many batches (resumable)")  # fmt: skip
     ap.add_argument("--oracles", nargs="*", choices=compare.ORACLES, default=list(compare.ORACLES),
                     help="the per-mass oracles to search and judge")  # fmt: skip
     args = ap.parse_args(argv)
-    for name in ("selection_episodes", "per_bin_episodes", "test_episodes", "segments"):
-        if getattr(args, name) < 1:
+    for name in ("selection_episodes", "per_bin_episodes", "test_episodes", "segments",
+                 "max_batches"):  # fmt: skip
+        if getattr(args, name) is not None and getattr(args, name) < 1:
             print(f"--{name.replace('_', '-')} must be >= 1", file=sys.stderr)
             return 2
     dirs = member_dirs(args.study, args.members, args.variant)
@@ -413,10 +423,11 @@ def main(argv=None) -> int:
         return 0
     if args.search_only:
         compare.search_choices(sel, start_k, args.segments, args.bin_kg, per_bin, chosen, save,
-                               tuple(args.oracles), args.pattern)  # fmt: skip
+                               tuple(args.oracles), args.pattern, args.max_batches)  # fmt: skip
         return 0
     res = compare.searched_baselines(sel, test, start_k, args.segments, args.bin_kg, per_bin,
-                                     chosen, save, tuple(args.oracles), args.pattern)  # fmt: skip
+                                     chosen, save, tuple(args.oracles), args.pattern,
+                                     args.max_batches)  # fmt: skip
     mass = res["test_mass"]
     tests = dict(res["test"])
     tests["grid_constant"] = test.outcomes(start_k)
@@ -436,6 +447,7 @@ def main(argv=None) -> int:
         "bin_kg": args.bin_kg,
         "segments": args.segments,
         "oracles": args.oracles,
+        "max_batches": args.max_batches,
         "chosen": c,
         "stiffness": stiffness,
         "baselines": {
