@@ -466,7 +466,7 @@ def search_schedule(
     choice then says `converged: false` and keeps its `state`, so a later search with a larger
     budget (or none) goes on from it."""
     lo, hi = episodes.k_box()
-    x0 = np.broadcast_to(np.asarray(start_k, np.float64), (segments, 3)).reshape(-1)
+    x0 = _search_start(episodes, start_k, segments).reshape(-1)
 
     def evaluate(points):
         # a compass batch is at most 2 x D points (and the pattern move), padded to one program;
@@ -480,7 +480,7 @@ def search_schedule(
     def batch(state):
         on_batch({"state": state.as_dict(), "seconds": before + time.perf_counter() - t0})
 
-    res = search.compass(evaluate, np.clip(x0, lo, hi), step, min_step, lo, hi,
+    res = search.compass(evaluate, x0, step, min_step, lo, hi,
                          on_batch=batch if on_batch is not None else None,
                          resume=resume["state"] if resume else None, pattern=pattern,
                          max_batches=max_batches)  # fmt: skip
@@ -494,12 +494,19 @@ def search_schedule(
         "seconds": before + time.perf_counter() - t0,
         "pattern": pattern,
         "engine": episodes.progs.spec.env.engine,
-        "start_n_per_m": np.clip(x0, lo, hi).reshape(segments, 3).tolist(),
+        "start_n_per_m": x0.reshape(segments, 3).tolist(),
         "converged": res.converged,
     }
     if not res.converged:  # a budget's lower bound: what a larger budget goes on from
         out["state"] = res.state.as_dict()
     return out
+
+
+def _search_start(episodes: Episodes, start_k, segments: int) -> np.ndarray:
+    """The (segments, 3) point a search starts from: `start_k` per segment, inside the law's
+    box (what its choice records as `start_n_per_m`)."""
+    lo, hi = episodes.k_box()
+    return np.clip(np.broadcast_to(np.asarray(start_k, np.float64), (segments, 3)), lo, hi)
 
 
 def oracle_edges(selection: Episodes, bin_kg: float) -> np.ndarray:
@@ -573,9 +580,8 @@ def search_choices(
                 on_choice(saved())
         return chosen[name]
 
-    lo, hi = selection.k_box()
-    start_k = np.clip(np.broadcast_to(np.asarray(start_k, np.float64), (1, 3)), lo, hi)
-    choose("constant", lambda x0, **kw: search_schedule(selection, x0, 1, **kw), start_k)
+    choose("constant", lambda x0, **kw: search_schedule(selection, x0, 1, **kw),
+           _search_start(selection, start_k, 1))  # fmt: skip
     best = chosen["constant"]["stiffness_n_per_m"]
     choose("schedule", lambda x0, **kw: search_schedule(selection, x0, segments, **kw),
            np.repeat(best, segments, 0))  # fmt: skip
