@@ -15,6 +15,10 @@
 #                                                # on the host's CPU threads (C engine), resumable
 #   bash benchmarks/gpu_session.sh finger-study  # issue 33: the thesis code's lift trained at
 #                                                # its finger-link point (C engine), resumable
+#   bash benchmarks/gpu_session.sh protocol-lift LIMIT SEEDS PLATFORM
+#                                                # issue 33: the lift under the thesis's own
+#                                                # protocol (C engine; TD3 on gpu or cpu),
+#                                                # resumable on a warm machine
 #   bash benchmarks/gpu_session.sh verdict-search LIMIT STUDY VERDICT_DIR [verdict args]
 #                                                # a verdict's searches (C engine) on the host's
 #                                                # threads, resumable batch by batch; its
@@ -136,6 +140,20 @@ finger-study)
     # issue 33: the thesis code's lift trained where its code measures (experiments/
     # thesis_code_finger.toml) on the host's 16 threads
     cpu_sweep "${2:-540}" thesis_code_finger experiments/thesis_code_finger.toml
+    ;;
+protocol-lift)
+    # issue 33: the lift under the thesis's own protocol (experiments/thesis_code_protocol_lift.toml)
+    # for the seeds given (LIMIT SEEDS PLATFORM, e.g. 540 0,1,2 gpu): the C engine on the host's
+    # threads, TD3 on the GPU (gpu) or on CPU JAX (cpu); in /tmp, which a warm machine keeps,
+    # so the next call with the same seeds resumes it
+    seeds=${3:-0,1,2}
+    name=protocol_lift_${seeds//,/}
+    platform=""
+    [ "${4:-gpu}" = cpu ] && platform=cpu
+    JAX_PLATFORMS=$platform timeout "${2:-540}" python3 -m vicjax.sweep \
+        --config experiments/thesis_code_protocol_lift.toml --set "sweep.seeds=[$seeds]" \
+        --out "/tmp/$name" --resume 2>&1 | quiet | tee -a "$out/$name.log" | tail -30
+    tar -czf "$out/$name.tar.gz" --exclude=partial -C /tmp "$name"
     ;;
 verdict-search)
     shift
