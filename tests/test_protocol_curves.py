@@ -6,6 +6,7 @@ import math
 
 import _bench
 import numpy as np
+import pytest
 
 pc = _bench.load("protocol_curves")
 
@@ -39,6 +40,14 @@ def test_early_learning_reads_the_share_of_the_rise_at_the_episode_asked():
     assert r["fraction_of_rise_at_100"] == 1.0
     assert r["episode_at_90pct"] == 70
     assert r["episodes"] == 300
+    assert "step_at_90pct" not in r  # no steps given, none read
+    # The steps played by the chunk that reaches 90%: episode 70 ends chunk 13 (0-based),
+    # whose cumulative count is 14 chunks x 250 steps. An index off by one, or the episode
+    # count read as steps, gives another number.
+    steps = 250 * np.arange(1, 61)
+    r = pc.early_learning(counts, means, window=100, early=100, steps=steps)
+    assert r["step_at_90pct"] == 3500
+    assert pc.early_learning(counts, [5.0] * 60, 100, 100, steps)["step_at_90pct"] is None
     # Learning that comes late: the step at episode 200 leaves episode 100 at none of it.
     late = pc.early_learning(counts, [0.0] * 40 + [100.0] * 20, window=100, early=100)
     assert late["fraction_of_rise_at_100"] == 0.0
@@ -73,6 +82,14 @@ def test_main_writes_a_table_per_variant_from_a_sweep_folder(tmp_path):
     assert out["by_variant"]["b"]["final_running_average"][0] == 2000.0
     assert [r["member"] for r in out["members"]["b"]] == [1, 3]
     assert (tmp_path / "protocol_curves.png").stat().st_size > 0
+    # A variant's own figure's level is marked for it alone; a name that is no variant is
+    # refused (a typo would otherwise leave the default marked without a word).
+    assert pc.main([str(tmp_path), "--level", "a=1000", "--xmax", "100"]) == 0
+    out = json.loads((tmp_path / "protocol_curves.json").read_text())
+    assert out["thesis_levels"] == {"a": 1000.0, "b": 2000.0}
+    assert out["xmax"] == 100.0
+    with pytest.raises(SystemExit, match="VARIANT in"):
+        pc.main([str(tmp_path), "--level", "c=500"])
 
 
 def test_the_ci_over_seeds_leaves_out_runs_without_a_value():
