@@ -2,12 +2,13 @@
 run and its 100-episode running average, with the thesis's level marked (issue 33).
 
 `python benchmarks/protocol_curves.py OUT [--thesis-level 2000] [--level VARIANT=RETURN ...]
-[--window 100] [--early 100] [--xmax EPISODES]`
+[--window 100] [--early 100] [--xmax EPISODES] [--members DIR ...]`
 
 OUT is a sweep's output folder of the protocol (`experiments/thesis_code_protocol_*.toml`: one
-environment a member, episodes in sequence, an update a step). Each training row of a member
-(`members/member_NNN.csv`) is one chunk: the episodes it finished and their mean return. From
-those it computes, per member:
+environment a member, episodes in sequence, an update a step); each `--members` folder is
+another sweep of it (other seeds), read with OUT's members, its rows named by their folder.
+Each training row of a member (`members/member_NNN.csv`) is one chunk: the episodes it
+finished and their mean return. From those it computes, per member:
 - the running average of the return over the last `window` episodes at each chunk (whole
   chunks, weighted by their episodes, going back until at least `window` episodes are in; over
   all episodes so far while fewer have finished), as the thesis draws it;
@@ -137,17 +138,25 @@ def main(argv=None) -> int:
     ap.add_argument("--level", action="append", default=[], metavar="VARIANT=RETURN",
                     help="a variant's own figure's return, marked instead")  # fmt: skip
     ap.add_argument("--xmax", type=float, default=None, help="the episodes the figure shows")
+    ap.add_argument("--members", action="append", default=[], metavar="DIR",
+                    help="another sweep folder of the same protocol (other seeds)")  # fmt: skip
     ap.add_argument("--window", type=int, default=100, help="episodes in the running average")
     ap.add_argument("--early", type=int, default=100, help="the thesis's 'within N episodes'")
     a = ap.parse_args(argv)
     out = Path(a.out)
-    summary = list(csv.DictReader(open(out / "summary.csv")))
+    folders = [out, *map(Path, a.members)]
+    summary = [(f, r) for f in folders for r in csv.DictReader(open(f / "summary.csv"))]
+    seen = [(r["variant"], r["seed"]) for _, r in summary]
+    twice = sorted({k for k in seen if seen.count(k) > 1})
+    if twice:
+        raise SystemExit(f"(variant, seed) in more than one folder: {twice}")
     by_variant: dict[str, list[dict]] = defaultdict(list)
     curves: dict[str, list] = defaultdict(list)
-    for r in summary:
+    for folder, r in summary:
         m = int(r["member"])
-        counts, means, steps = _member(out, m)
+        counts, means, steps = _member(folder, m)
         row = {
+            **({} if folder == out else {"folder": str(folder)}),
             "member": m,
             "seed": int(r["seed"]),
             **early_learning(counts, means, a.window, a.early, steps),

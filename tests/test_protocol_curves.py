@@ -90,6 +90,23 @@ def test_main_writes_a_table_per_variant_from_a_sweep_folder(tmp_path):
     assert out["xmax"] == 100.0
     with pytest.raises(SystemExit, match="VARIANT in"):
         pc.main([str(tmp_path), "--level", "c=500"])
+    # Other seeds in a folder of their own are read with OUT's, from their own folder (its
+    # member 0 is not OUT's member 0); a seed in both folders would be counted twice.
+    more = tmp_path / "more"
+    (more / "members").mkdir(parents=True)
+    with open(more / "summary.csv", "w", newline="") as f:
+        csv.writer(f).writerows([["member", "seed", "variant"], [0, 2, "a"]])
+    with open(more / "members" / "member_000.csv", "w", newline="") as g:
+        csv.writer(g).writerows([["chunk", "episodes", "episode_reward"]]
+                                + [[c, 5, 0.0 if c < 2 else 800.0] for c in range(40)])  # fmt: skip
+    assert pc.main([str(tmp_path), "--members", str(more)]) == 0
+    out = json.loads((tmp_path / "protocol_curves.json").read_text())
+    a_rows = out["members"]["a"]
+    assert [r["seed"] for r in a_rows] == [0, 1, 2]
+    assert a_rows[2]["final_running_average"] == 800.0 and a_rows[2]["folder"] == str(more)
+    assert out["by_variant"]["a"]["final_running_average"][0] == 600.0  # (500 + 500 + 800) / 3
+    with pytest.raises(SystemExit, match="more than one folder"):
+        pc.main([str(tmp_path), "--members", str(tmp_path)])
 
 
 def test_the_ci_over_seeds_leaves_out_runs_without_a_value():
