@@ -1,8 +1,10 @@
 """A sweep's results per variant, over its seeds: the table a study's REPORT quotes (issue 21).
 
-`python benchmarks/study_table.py OUT [--out F]`
+`python benchmarks/study_table.py OUT [--members DIR ...] [--paired A B ...] [--out F]`
 
-OUT is a `python -m vicjax.sweep` output folder (its `summary.csv` and `members/`). For every
+OUT is a `python -m vicjax.sweep` output folder (its `summary.csv` and `members/`); each
+`--members` folder is another sweep of the same config (other seeds), read with it (a variant
+and seed in two folders is refused). For every
 variant it gives, as the mean over the variant's seeds with a 95% CI (Student t over seeds):
 - the greedy evaluation: success (the thesis's: within the radius at some step), held success
   (still within it when the episode ends), episode reward, final distance, overshoot, settling;
@@ -17,7 +19,11 @@ variant it gives, as the mean over the variant's seeds with a 95% CI (Student t 
   and the episodes (summed over the member's environments) before the first judged chunk
   whose success reached 0.9, blank where none did: the thesis's "learns within ~100
   episodes".
-Prints a Markdown table and writes the JSON (default OUT/study_table.json).
+Prints a Markdown table and writes the JSON (default OUT/study_table.json). `--paired A B`
+gives variant A minus variant B seed by seed (the seeds both have; each member is judged on
+its seed's episodes, so the pair shares them) in greedy return, success and held, with the
+95% CI over those seeds: where two means' CIs overlap, the paired difference may still
+settle their order. It is printed and written beside the JSON (`..._paired.json`).
 """
 
 from __future__ import annotations
@@ -98,24 +104,53 @@ def _episode_steps(out: Path, member: int) -> int:
     return int(env.get("episode_steps", 50))
 
 
-def table(out: Path) -> dict:
-    with open(out / "summary.csv", newline="") as f:
-        summary = list(csv.DictReader(f))
-    if not summary:
-        raise ValueError(f"{out / 'summary.csv'}: no members")
-    # the swept columns sit between "seed" and the metrics: a group is one setting of them
-    cols = list(summary[0])
-    swept = cols[cols.index("seed") + 1 : cols.index("success_rate")]
+def read_members(out: Path, more=()) -> dict[str, list[dict]]:
+    """Each variant's members (their judged and training figures, and seed) from OUT's
+    summary and those of the `more` folders (other seeds of the same config)."""
     variants: dict[str, list[dict]] = {}
-    for row in summary:
-        with open(out / "members" / f"member_{int(row['member']):03d}.csv", newline="") as f:
-            chunks = list(csv.DictReader(f))
-        fields = {k: _float(row.get(k)) for k in EVAL}
-        fields.update(member_training(chunks, _episode_steps(out, int(row["member"]))))
-        fields["seed"] = int(row["seed"])
-        fields["best_constant_stiffness"] = row.get("best_constant_stiffness", "")
-        name = " ".join(str(row[k]) for k in swept) or "all"
-        variants.setdefault(name, []).append(fields)
+    for folder in (out, *more):
+        with open(folder / "summary.csv", newline="") as f:
+            summary = list(csv.DictReader(f))
+        if not summary:
+            raise ValueError(f"{folder / 'summary.csv'}: no members")
+        # the swept columns sit between "seed" and the metrics: a group is one setting of them
+        cols = list(summary[0])
+        swept = cols[cols.index("seed") + 1 : cols.index("success_rate")]
+        for row in summary:
+            m = int(row["member"])
+            with open(folder / "members" / f"member_{m:03d}.csv", newline="") as f:
+                chunks = list(csv.DictReader(f))
+            fields = {k: _float(row.get(k)) for k in EVAL}
+            fields.update(member_training(chunks, _episode_steps(folder, m)))
+            fields["seed"] = int(row["seed"])
+            fields["best_constant_stiffness"] = row.get("best_constant_stiffness", "")
+            name = " ".join(str(row[k]) for k in swept) or "all"
+            if any(o["seed"] == fields["seed"] for o in variants.get(name, [])):
+                raise ValueError(f"{name!r} seed {fields['seed']} is in more than one folder")
+            variants.setdefault(name, []).append(fields)
+    return variants
+
+
+PAIRED = {"return": "eval_episode_reward", "success": "eval_success_rate", "held": "eval_held_rate"}
+
+
+def paired(variants: dict[str, list[dict]], a: str, b: str) -> dict:
+    """Variant `a` minus variant `b`, seed by seed over the seeds both have, with the mean
+    and 95% CI over those seeds (`compare.over_seeds`)."""
+    for name in (a, b):
+        if name not in variants:
+            raise ValueError(f"no variant {name!r}: the variants are {list(variants)}")
+    by_seed = [{m["seed"]: m for m in variants[n]} for n in (a, b)]
+    seeds = sorted(set(by_seed[0]) & set(by_seed[1]))
+    out = {"a": a, "b": b, "seeds": seeds}
+    for label, key in PAIRED.items():
+        diff = [by_seed[0][s][key] - by_seed[1][s][key] for s in seeds]
+        out[label] = {"per_seed": diff, **over_seeds(diff)}
+    return out
+
+
+def table(out: Path, more=()) -> dict:
+    variants = read_members(out, more)
     result = {}
     for name, members in variants.items():
         keys = [k for k in members[0] if k not in ("seed", "best_constant_stiffness")]
@@ -181,12 +216,30 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("out", type=Path)
     ap.add_argument("--out", dest="json_out", type=Path, default=None)
+    ap.add_argument("--members", type=Path, action="append", default=[], metavar="DIR",
+                    help="another sweep folder of the same config (other seeds)")  # fmt: skip
+    ap.add_argument("--paired", nargs=2, action="append", default=[], metavar=("A", "B"),
+                    help="variant A minus variant B, seed by seed")  # fmt: skip
     args = ap.parse_args(argv)
-    result = table(args.out)
+    result = table(args.out, args.members)
     print(markdown(result))
     path = args.json_out or args.out / "study_table.json"
     path.write_text(json.dumps(result, indent=1) + "\n")
     print(f"wrote {path}")
+    if args.paired:
+        variants = read_members(args.out, args.members)
+        pairs = [paired(variants, a, b) for a, b in args.paired]
+        for p in pairs:
+            cells = ", ".join(
+                f"{label} {p[label]['mean']:+.3f} [{p[label]['ci95'][0]:+.3f}, "
+                f"{p[label]['ci95'][1]:+.3f}] (per seed "
+                + " / ".join(f"{d:+.3f}" for d in p[label]["per_seed"]) + ")"
+                for label in PAIRED
+            )  # fmt: skip
+            print(f"{p['a']} - {p['b']}, seeds {p['seeds']}: {cells}")
+        path = path.with_name(path.stem + "_paired.json")
+        path.write_text(json.dumps(pairs, indent=1) + "\n")
+        print(f"wrote {path}")
     return 0
 
 

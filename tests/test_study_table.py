@@ -1,9 +1,12 @@
 """benchmarks/study_table.py on a sweep folder written by hand, with known answers."""
 
 import csv
+import json
 import math
 
 import _bench
+import numpy as np
+import pytest
 
 from vicjax.runner import METRIC_COLUMNS
 
@@ -119,3 +122,44 @@ def test_chunks_before_the_time_limit_are_not_taken_for_learning(tmp_path):
     r = study_table.table(tmp_path)["v vic"]
     assert math.isclose(r["first_success"]["mean"], 0.3)  # chunk 4 (iteration 64) is the first
     assert math.isclose(r["episodes_to_learn"]["mean"], 4 + 4 + 4 + 30)
+
+
+def test_other_seeds_folders_join_and_the_paired_difference_is_taken_seed_by_seed(tmp_path):
+    # Bugs caught: another folder's members read from OUT's members/ (its member 0 is not
+    # OUT's member 0), a seed in two folders counted twice, and the paired difference taken
+    # between seeds that do not match (or over seeds one variant lacks).
+    a, b = tmp_path / "a", tmp_path / "b"
+    _write(
+        a,
+        [
+            (0, "c", "vic", 1.0, [(10, 1.0)]),
+            (0, "c", "fixed", 0.5, [(10, 0.5)]),
+            (1, "c", "vic", 0.75, [(10, 0.5)]),
+            (1, "c", "fixed", 0.5, [(10, 0.5)]),
+        ],
+    )
+    _write(
+        b,
+        [
+            (2, "c", "vic", 0.25, [(10, 0.2)]),
+            (2, "c", "fixed", 0.5, [(10, 0.5)]),
+            (3, "c", "vic", 1.0, [(10, 1.0)]),
+        ],
+    )
+    r = study_table.table(a, [b])
+    assert r["c vic"]["seeds"] == [0, 1, 2, 3]
+    assert math.isclose(r["c vic"]["last_success"]["mean"], (1.0 + 0.5 + 0.2 + 1.0) / 4)
+    p = study_table.paired(study_table.read_members(a, [b]), "c vic", "c fixed")
+    assert p["seeds"] == [0, 1, 2]  # seed 3 has no fixed member
+    assert p["return"]["per_seed"] == [500.0, 250.0, -250.0]
+    assert math.isclose(p["return"]["mean"], 500 / 3)
+    assert p["success"]["per_seed"] == [0.5, 0.25, -0.25]
+    half = 4.303 * float(np.std([500, 250, -250], ddof=1)) / math.sqrt(3)
+    assert math.isclose(p["return"]["ci95"][1] - p["return"]["mean"], half, rel_tol=1e-9)
+    with pytest.raises(ValueError, match="more than one folder"):
+        study_table.read_members(a, [a])
+    with pytest.raises(ValueError, match="no variant"):
+        study_table.paired(study_table.read_members(a), "c vic", "c pd")
+    assert study_table.main([str(a), "--members", str(b), "--paired", "c vic", "c fixed",
+                             "--out", str(tmp_path / "t.json")]) == 0  # fmt: skip
+    assert json.loads((tmp_path / "t_paired.json").read_text())[0]["seeds"] == [0, 1, 2]
