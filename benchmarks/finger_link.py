@@ -138,12 +138,15 @@ def variant(member: Path) -> str | None:
 
 def one(member: Path, constant, offsets) -> dict:
     j = evaluation.judge(member, constant=constant, baselines=False)
-    ev = j.episodes
-    pos = np.asarray(ev.frames.pos, np.float64)
-    goal = np.asarray(ev.goal, np.float64)
+    # every round's episodes, in order (a member of one environment, as the thesis's
+    # protocol trains, is judged in as many rounds as episodes)
+    pos = np.concatenate([np.asarray(e.frames.pos, np.float64) for e in j.rounds], axis=1)
+    goal = np.concatenate([np.asarray(e.goal, np.float64) for e in j.rounds], axis=0)
+    mass = np.concatenate([np.asarray(e.mass) for e in j.rounds], axis=0)
     if pos.shape[1] != int(j.result["episodes"]):
         raise ValueError(
-            f"{member}: one round of {pos.shape[1]} environments, judged {j.result['episodes']}"
+            f"{member}: {len(j.rounds)} rounds of {pos.shape[1]} episodes, judged "
+            f"{j.result['episodes']}"
         )
     env = j.config.hyper().env
     own = np.asarray(env.measure_offset, np.float64)
@@ -158,7 +161,7 @@ def one(member: Path, constant, offsets) -> dict:
         "variant": variant(member),
         "policy": "learned" if constant is None else {"constant_action": list(constant)},
         "episodes": int(pos.shape[1]),
-        "at": summarise(per, np.asarray(ev.mass)),
+        "at": summarise(per, mass),
     }
 
 

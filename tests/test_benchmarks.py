@@ -88,3 +88,40 @@ def test_finger_link_reads_the_thesis_point_above_the_tcp_and_ends_the_return_at
     assert per[side]["success"][0] and not per[side]["held"][0]
     assert fl.CODE_OFFSET == pytest.approx(0.056)
     assert fl.name(0.0, 0.0) == "tcp" and fl.name(-0.0175, 0.056) == "x-1.75cm z+5.6cm"
+
+
+def test_finger_link_reads_every_round_of_a_member_judged_in_several(monkeypatch, tmp_path):
+    """A member of one environment (the thesis's protocol) is judged in as many rounds as
+    episodes: the reading must take every round's path, goal and mass, in order. Catches the
+    first round read alone (one episode of two: refused, or the by-mass rows of round 0's
+    mass only) and a round's goal paired with another round's path."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    fl = _bench.load("finger_link")
+    env = SimpleNamespace(success_dist=0.035, hold_steps=5, dist_scale=100.0,
+                          success_bonus=2000.0, axis_bonus=0.0, axis_tol=0.01,
+                          measure_offset=(0.0, 0.0, 0.0))  # fmt: skip
+    steps = 10
+    # round 0 sits on its goal (arrives, holds); round 1 sits 10 cm under its own goal
+    rounds = [
+        SimpleNamespace(frames=SimpleNamespace(pos=np.zeros((steps, 1, 3))),
+                        goal=np.zeros((1, 3)), mass=np.array([1.5])),
+        SimpleNamespace(frames=SimpleNamespace(pos=np.full((steps, 1, 3), 0.5)),
+                        goal=np.array([[0.5, 0.5, 0.6]]), mass=np.array([3.5])),
+    ]  # fmt: skip
+    ret1 = -100.0 * 0.1 * steps
+    result = {"episodes": 2, "success_rate": 0.5, "held_rate": 0.5,
+              "episode_reward": (2000.0 + ret1) / 2}  # fmt: skip
+    config = SimpleNamespace(hyper=lambda: SimpleNamespace(env=env))
+    judged = SimpleNamespace(rounds=tuple(rounds), episodes=rounds[0], result=result, config=config)
+    monkeypatch.setattr(fl.evaluation, "judge", lambda *a, **k: judged)
+    row = fl.one(tmp_path / "member_000", None, [(0.0, fl.CODE_OFFSET)])
+    assert row["episodes"] == 2
+    tcp = row["at"]["tcp"]
+    assert tcp["success"] == 0.5 and tcp["return"] == pytest.approx((2000.0 + ret1) / 2)
+    assert tcp["by_mass"]["1_2kg"]["success"] == 1.0 and tcp["by_mass"]["3_4kg"]["success"] == 0.0
+    # the point 5.6 cm up: round 0's is 5.6 cm above its goal, round 1's 4.4 cm under its
+    # own: neither arrives
+    assert row["at"]["z+5.6cm"]["success"] == 0.0

@@ -23,7 +23,8 @@ from vicjax.trainer import BIN_NAMES, Evaluation, Policy, mass_bins
 
 class Judged(NamedTuple):
     """A judged run: `result` is eval.json's content; `episodes` the first round's
-    evaluation (its frames feed the plots and the video)."""
+    evaluation (its frames feed the plots and the video), `rounds` every round's, in order
+    (a run of few environments is judged in many rounds)."""
 
     result: dict
     config: vcfg.Config
@@ -31,6 +32,7 @@ class Judged(NamedTuple):
     progs: programs.Programs
     sim_to_sim: dict | None
     period: float  # s of the law's step: the plots' and the video's time axis
+    rounds: tuple[Evaluation, ...] = ()
 
 
 def stiffness_by_mass(ev: Evaluation) -> dict:
@@ -111,7 +113,7 @@ def judge(
     )
     return Judged(
         result=result, config=cfg, episodes=ev, progs=progs, sim_to_sim=both,
-        period=spec.env.period,
+        period=spec.env.period, rounds=tuple(evs),
     )  # fmt: skip
 
 
