@@ -1,11 +1,13 @@
 """What every benchmark shares: `best_time`, the best wall time of a compiled program over a
 few calls after a warm one, `random_steps`, an environment stepped with uniformly random
-actions (the states the benchmarks time from, and the work they time), and `write_json`, the
+actions (the states the benchmarks time from, and the work they time), `write_json`, the
 JSON next to its table that names the date, the device, the jax and Python versions, and then
-the benchmark's own fields."""
+the benchmark's own fields, and `sweep_rows`, the members of a sweep read with other seeds'
+sweeps of the same config."""
 
 from __future__ import annotations
 
+import csv
 import json
 import platform
 import time
@@ -53,3 +55,22 @@ def write_json(path: str | Path, **fields) -> Path:
     path.write_text(json.dumps({**head, **fields}, indent=2) + "\n")
     print(f"wrote {path}")
     return path
+
+
+def sweep_rows(folders, key=lambda row: (row["variant"], row["seed"])) -> list[tuple[Path, dict]]:
+    """(folder, summary row) of every member of the sweep folders given (the first, and others
+    holding other seeds of the same config), in order. A key (by default the variant and the
+    seed) in two folders is refused: the same member would count twice."""
+    rows, seen = [], {}
+    for folder in map(Path, folders):
+        with open(folder / "summary.csv", newline="") as f:
+            summary = list(csv.DictReader(f))
+        if not summary:
+            raise ValueError(f"{folder / 'summary.csv'}: no members")
+        for row in summary:
+            k = key(row)
+            if k in seen:
+                raise ValueError(f"{k} is in more than one folder: {seen[k]} and {folder}")
+            seen[k] = folder
+            rows.append((folder, row))
+    return rows

@@ -42,6 +42,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from _report import sweep_rows  # noqa: E402
+
 from vicjax.compare import over_seeds  # noqa: E402
 
 SHORT = 20  # episodes in the mean read at episode `early` (4 chunks of the protocol)
@@ -144,12 +146,10 @@ def main(argv=None) -> int:
     ap.add_argument("--early", type=int, default=100, help="the thesis's 'within N episodes'")
     a = ap.parse_args(argv)
     out = Path(a.out)
-    folders = [out, *map(Path, a.members)]
-    summary = [(f, r) for f in folders for r in csv.DictReader(open(f / "summary.csv"))]
-    seen = [(r["variant"], r["seed"]) for _, r in summary]
-    twice = sorted({k for k in seen if seen.count(k) > 1})
-    if twice:
-        raise SystemExit(f"(variant, seed) in more than one folder: {twice}")
+    try:
+        summary = sweep_rows([out, *a.members])
+    except ValueError as err:
+        raise SystemExit(str(err)) from None
     by_variant: dict[str, list[dict]] = defaultdict(list)
     curves: dict[str, list] = defaultdict(list)
     for folder, r in summary:

@@ -36,6 +36,8 @@ import sys
 import tomllib
 from pathlib import Path
 
+from _report import sweep_rows
+
 from vicjax.compare import over_seeds
 from vicjax.runner import BIN_NAMES
 
@@ -104,30 +106,26 @@ def _episode_steps(out: Path, member: int) -> int:
     return int(env.get("episode_steps", 50))
 
 
+def _name(row: dict) -> str:
+    """A member's setting: the swept columns, which sit between "seed" and the metrics."""
+    cols = list(row)
+    swept = cols[cols.index("seed") + 1 : cols.index("success_rate")]
+    return " ".join(str(row[k]) for k in swept) or "all"
+
+
 def read_members(out: Path, more=()) -> dict[str, list[dict]]:
     """Each variant's members (their judged and training figures, and seed) from OUT's
     summary and those of the `more` folders (other seeds of the same config)."""
     variants: dict[str, list[dict]] = {}
-    for folder in (out, *more):
-        with open(folder / "summary.csv", newline="") as f:
-            summary = list(csv.DictReader(f))
-        if not summary:
-            raise ValueError(f"{folder / 'summary.csv'}: no members")
-        # the swept columns sit between "seed" and the metrics: a group is one setting of them
-        cols = list(summary[0])
-        swept = cols[cols.index("seed") + 1 : cols.index("success_rate")]
-        for row in summary:
-            m = int(row["member"])
-            with open(folder / "members" / f"member_{m:03d}.csv", newline="") as f:
-                chunks = list(csv.DictReader(f))
-            fields = {k: _float(row.get(k)) for k in EVAL}
-            fields.update(member_training(chunks, _episode_steps(folder, m)))
-            fields["seed"] = int(row["seed"])
-            fields["best_constant_stiffness"] = row.get("best_constant_stiffness", "")
-            name = " ".join(str(row[k]) for k in swept) or "all"
-            if any(o["seed"] == fields["seed"] for o in variants.get(name, [])):
-                raise ValueError(f"{name!r} seed {fields['seed']} is in more than one folder")
-            variants.setdefault(name, []).append(fields)
+    for folder, row in sweep_rows([out, *more], key=lambda r: (_name(r), r["seed"])):
+        m = int(row["member"])
+        with open(folder / "members" / f"member_{m:03d}.csv", newline="") as f:
+            chunks = list(csv.DictReader(f))
+        fields = {k: _float(row.get(k)) for k in EVAL}
+        fields.update(member_training(chunks, _episode_steps(folder, m)))
+        fields["seed"] = int(row["seed"])
+        fields["best_constant_stiffness"] = row.get("best_constant_stiffness", "")
+        variants.setdefault(_name(row), []).append(fields)
     return variants
 
 
@@ -142,6 +140,8 @@ def paired(variants: dict[str, list[dict]], a: str, b: str) -> dict:
             raise ValueError(f"no variant {name!r}: the variants are {list(variants)}")
     by_seed = [{m["seed"]: m for m in variants[n]} for n in (a, b)]
     seeds = sorted(set(by_seed[0]) & set(by_seed[1]))
+    if not seeds:
+        raise ValueError(f"{a!r} and {b!r} have no seed in common")
     out = {"a": a, "b": b, "seeds": seeds}
     for label, key in PAIRED.items():
         diff = [by_seed[0][s][key] - by_seed[1][s][key] for s in seeds]
@@ -150,7 +150,11 @@ def paired(variants: dict[str, list[dict]], a: str, b: str) -> dict:
 
 
 def table(out: Path, more=()) -> dict:
-    variants = read_members(out, more)
+    return summarise(read_members(out, more))
+
+
+def summarise(variants: dict[str, list[dict]]) -> dict:
+    """Each variant's figures over its seeds (`read_members`'s members)."""
     result = {}
     for name, members in variants.items():
         keys = [k for k in members[0] if k not in ("seed", "best_constant_stiffness")]
@@ -221,13 +225,13 @@ def main(argv=None) -> int:
     ap.add_argument("--paired", nargs=2, action="append", default=[], metavar=("A", "B"),
                     help="variant A minus variant B, seed by seed")  # fmt: skip
     args = ap.parse_args(argv)
-    result = table(args.out, args.members)
+    variants = read_members(args.out, args.members)
+    result = summarise(variants)
     print(markdown(result))
     path = args.json_out or args.out / "study_table.json"
     path.write_text(json.dumps(result, indent=1) + "\n")
     print(f"wrote {path}")
     if args.paired:
-        variants = read_members(args.out, args.members)
         pairs = [paired(variants, a, b) for a, b in args.paired]
         for p in pairs:
             cells = ", ".join(
