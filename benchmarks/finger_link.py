@@ -158,6 +158,7 @@ def one(member: Path, constant, offsets) -> dict:
     check_judged(per[judged_at], j.result, f"{member} {constant}")
     return {
         "member": member.name,
+        "path": str(member),
         "variant": variant(member),
         "policy": "learned" if constant is None else {"constant_action": list(constant)},
         "episodes": int(pos.shape[1]),
@@ -211,14 +212,18 @@ def main(argv=None) -> int:
     # resumable: rows already in --out are kept, and the file is rewritten after every row
     prior = json.loads(a.out.read_text()) if a.out.exists() else {}
     rows, seconds = prior.get("rows", []), prior.get("seconds", 0.0)
-    done = {(r["member"], json.dumps(r["policy"])) for r in rows}
+    # a row is its member's folder and policy: members of other seeds' sweeps share names
+    # (member_000) but not folders; rows written before folders were kept match by name
+    done = {(r.get("path"), r["member"] if "path" not in r else None, json.dumps(r["policy"]))
+            for r in rows}  # fmt: skip
     command = "python benchmarks/finger_link.py " + " ".join(argv or sys.argv[1:])
     commands = [*prior.get("commands", []), command]  # each run that added rows
     a.out.parent.mkdir(parents=True, exist_ok=True)
     for m in a.members:
         for c in [None, *([x] for x in a.constants)]:
             policy = "learned" if c is None else {"constant_action": c}
-            if (m.name, json.dumps(policy)) in done:
+            p = json.dumps(policy)
+            if (str(m), None, p) in done or (None, m.name, p) in done:
                 continue
             t = time.time()
             rows.append(one(m, c, offsets))

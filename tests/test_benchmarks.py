@@ -125,3 +125,37 @@ def test_finger_link_reads_every_round_of_a_member_judged_in_several(monkeypatch
     # the point 5.6 cm up: round 0's is 5.6 cm above its goal, round 1's 4.4 cm under its
     # own: neither arrives
     assert row["at"]["z+5.6cm"]["success"] == 0.0
+
+
+def test_finger_link_keeps_rows_by_member_folder_so_other_seeds_sweeps_are_read(
+    monkeypatch, tmp_path
+):
+    """Members of another seeds' sweep share names (member_000) with the first sweep's:
+    keying the kept rows by name alone skipped them as done. Catches that, and a rerun that
+    judges a kept member again (rows written before folders were kept match by name)."""
+    import json
+
+    fl = _bench.load("finger_link")
+    calls = []
+
+    def fake(member, constant, offsets):
+        calls.append(str(member))
+        at = {"tcp": {"success": 1.0, "held": 1.0, "return": 0.0, "by_mass": {}}}
+        return {"member": member.name, "path": str(member), "variant": None,
+                "policy": "learned", "episodes": 1, "at": at}  # fmt: skip
+
+    monkeypatch.setattr(fl, "one", fake)
+    a, b = tmp_path / "a" / "members" / "member_000", tmp_path / "b" / "members" / "member_000"
+    out = tmp_path / "f.json"
+    args = ["--offsets", "5.6", "--lateral", "0", "--out", str(out)]
+    assert fl.main([str(a), *args]) == 0
+    # the other seeds' member_000 is read on the next run; the kept one is not judged again
+    assert fl.main([str(a), str(b), *args]) == 0
+    assert calls == [str(a), str(b)]
+    # a row of before (no folder) still counts as its member done
+    d = json.loads(out.read_text())
+    d["rows"] = [{k: v for k, v in d["rows"][0].items() if k != "path"}]
+    out.write_text(json.dumps(d))
+    c = tmp_path / "c" / "members" / "member_000"
+    assert fl.main([str(c), *args]) == 0
+    assert calls == [str(a), str(b)]
