@@ -50,13 +50,18 @@ verdict_run() {  # LIMIT STUDY DIR [verdict args]: a verdict, then its folder ba
         | tee -a "$out/verdict.log" | tail -60
     cp "$dir"/* "$out/"
 }
-cpu_sweep() {  # LIMIT NAME CONFIG: a sweep on the host's threads (C engine, CPU JAX as the
-    # studies ran) in /tmp/NAME, which a warm machine keeps, so the next call resumes it; its
-    # small files come back as $OUT/NAME.tar.gz (the partial checkpoint stays)
-    local limit=$1 name=$2 config=$3
-    JAX_PLATFORMS=cpu timeout "$limit" python3 -m vicjax.sweep --config "$config" \
+host_sweep() {  # PLATFORM LIMIT NAME CONFIG [sweep args]: a sweep with the C engine on the
+    # host's threads and its networks on PLATFORM's JAX (cpu, or "" for the GPU) in /tmp/NAME,
+    # which a warm machine keeps, so the next call resumes it; its small files come back as
+    # $OUT/NAME.tar.gz (the partial checkpoint stays)
+    local platform=$1 limit=$2 name=$3 config=$4
+    shift 4
+    JAX_PLATFORMS=$platform timeout "$limit" python3 -m vicjax.sweep --config "$config" "$@" \
         --out "/tmp/$name" --resume 2>&1 | quiet | tee -a "$out/$name.log" | tail -30
     tar -czf "$out/$name.tar.gz" --exclude=partial -C /tmp "$name"
+}
+cpu_sweep() {  # LIMIT NAME CONFIG: as the studies ran (CPU JAX)
+    host_sweep cpu "$@"
 }
 case "${1:-bench-train}" in
 lift-video)
@@ -147,13 +152,10 @@ protocol-lift)
     # threads, TD3 on the GPU (gpu) or on CPU JAX (cpu); in /tmp, which a warm machine keeps,
     # so the next call with the same seeds resumes it
     seeds=${3:-0,1,2}
-    name=protocol_lift_${seeds//,/}
     platform=""
     [ "${4:-gpu}" = cpu ] && platform=cpu
-    JAX_PLATFORMS=$platform timeout "${2:-540}" python3 -m vicjax.sweep \
-        --config experiments/thesis_code_protocol_lift.toml --set "sweep.seeds=[$seeds]" \
-        --out "/tmp/$name" --resume 2>&1 | quiet | tee -a "$out/$name.log" | tail -30
-    tar -czf "$out/$name.tar.gz" --exclude=partial -C /tmp "$name"
+    host_sweep "$platform" "${2:-540}" "protocol_lift_${seeds//,/}" \
+        experiments/thesis_code_protocol_lift.toml --set "sweep.seeds=[$seeds]"
     ;;
 verdict-search)
     shift

@@ -22,17 +22,20 @@ from vicjax.trainer import BIN_NAMES, Evaluation, Policy, mass_bins
 
 
 class Judged(NamedTuple):
-    """A judged run: `result` is eval.json's content; `episodes` the first round's
-    evaluation (its frames feed the plots and the video), `rounds` every round's, in order
-    (a run of few environments is judged in many rounds)."""
+    """A judged run: `result` is eval.json's content; `rounds` every round's evaluation, in
+    order (a run of few environments is judged in many rounds); `episodes` the first round's
+    (its frames feed the plots and the video)."""
 
     result: dict
     config: vcfg.Config
-    episodes: Evaluation
+    rounds: tuple[Evaluation, ...]
     progs: programs.Programs
     sim_to_sim: dict | None
     period: float  # s of the law's step: the plots' and the video's time axis
-    rounds: tuple[Evaluation, ...] = ()
+
+    @property
+    def episodes(self) -> Evaluation:
+        return self.rounds[0]
 
 
 def stiffness_by_mass(ev: Evaluation) -> dict:
@@ -112,8 +115,8 @@ def judge(
         stiffness_by_mass_n_per_m=stiffness_by_mass(ev),
     )
     return Judged(
-        result=result, config=cfg, episodes=ev, progs=progs, sim_to_sim=both,
-        period=spec.env.period, rounds=tuple(evs),
+        result=result, config=cfg, rounds=tuple(evs), progs=progs, sim_to_sim=both,
+        period=spec.env.period,
     )  # fmt: skip
 
 
